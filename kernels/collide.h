@@ -1,0 +1,46 @@
+// collide.h: boundaries. A penetrating particle is projected back onto the
+// surface; if it moves into the surface its velocity is split into normal
+// and tangential parts, v' = (1 - friction) v_t - restitution v_n.
+// Planes (and boxes, which streamsim/params.py turns into six planes) come
+// first, then spheres, in scene order.
+#ifndef STREAMSIM_COLLIDE_H
+#define STREAMSIM_COLLIDE_H
+#include "common.h"
+
+inline void respond(real3 *v, real3 m, real restitution, real friction) {
+    real vn = dot3(*v, m);
+    if (vn < R(0.0)) {
+        real3 vt = *v - vn * m;
+        *v = (R(1.0) - friction) * vt - (restitution * vn) * m;
+    }
+}
+
+inline void collide_particle(real3 *x, real3 *v, __constant real *P) {
+#if N_PLANES > 0
+    for (int k = 0; k < N_PLANES; ++k) {        // P: point(3) normal(3) restitution friction
+        const int o = P_PLANES + 8 * k;
+        real3 n = PARAM3(P, o + 3);
+        real d = dot3(*x - PARAM3(P, o), n);     // signed distance, < 0 inside the wall
+        if (d < R(0.0)) {
+            *x = *x - d * n;
+            respond(v, n, P[o + 6], P[o + 7]);
+        }
+    }
+#endif
+#if N_SPHERES > 0
+    for (int k = 0; k < N_SPHERES; ++k) {       // P: centre(3) radius side restitution friction pad
+        const int o = P_SPHERES + 8 * k;
+        real3 centre = PARAM3(P, o);
+        real radius = P[o + 3], side = P[o + 4]; // side +1: keep outside; -1: keep inside
+        real3 r = *x - centre;
+        real dist = norm3(r);
+        if (side * (radius - dist) > R(0.0)) {
+            real3 m = dist > R(0.0) ? r / dist : (real3)(R(0.0), R(1.0), R(0.0));
+            *x = centre + radius * m;
+            respond(v, side * m, P[o + 5], P[o + 6]);
+        }
+    }
+#endif
+}
+
+#endif

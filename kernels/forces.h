@@ -1,0 +1,68 @@
+// forces.h: the per-particle force terms, each compiled in only when a scene uses it.
+//
+// Parameters come from the __constant array P, laid out by
+// streamsim/params.py (offsets P_* are -D defines). Position-dependent terms
+// form accel_position(); drag, the only velocity-dependent term, has an
+// exact flow (drag_flow) that splitting integrators apply around each kick.
+#ifndef STREAMSIM_FORCES_H
+#define STREAMSIM_FORCES_H
+#include "common.h"
+
+inline real3 accel_position(real3 x, __constant real *P) {
+    real3 a = (real3)(R(0.0), R(0.0), R(0.0));
+#ifdef HAS_GRAVITY
+    a += PARAM3(P, P_GRAVITY);                                   // a = g
+#endif
+#if N_ATTRACTORS > 0
+    for (int k = 0; k < N_ATTRACTORS; ++k) {                     // a += GM d / (|d|^2 + eps^2)^(3/2)
+        const int o = P_ATTRACTORS + 5 * k;
+        real3 d = PARAM3(P, o) - x;
+        real r2 = dot3(d, d) + P[o + 4];
+        a += (P[o + 3] / (r2 * sqrt(r2))) * d;
+    }
+#endif
+#if N_VORTICES > 0
+    for (int k = 0; k < N_VORTICES; ++k) {                       // a += s (axis x r_perp) / (|r_perp|^2 + core^2)
+        const int o = P_VORTICES + 8 * k;
+        real3 axis = PARAM3(P, o);
+        real3 r = x - PARAM3(P, o + 3);
+        real3 r_perp = r - dot3(r, axis) * axis;
+        a += (P[o + 6] / (dot3(r_perp, r_perp) + P[o + 7])) * cross3(axis, r_perp);
+    }
+#endif
+    return a;
+}
+
+#if defined(HAS_LINEAR_DRAG) || defined(HAS_QUADRATIC_DRAG)
+#define HAS_DRAG
+// Exact solution over time tau of dv/dt = -k1 v - k2 |v| v (direction fixed,
+// speed s obeys the Bernoulli equation s' = -k1 s - k2 s^2):
+//   s(tau) = k1 s e / (k1 + k2 s (1 - e)),  e = exp(-k1 tau);
+// with k1 = 0 it is s / (1 + k2 s tau), with k2 = 0 it is s e.
+inline real3 drag_flow(real3 v, real tau, __constant real *P) {
+#if defined(HAS_LINEAR_DRAG) && defined(HAS_QUADRATIC_DRAG)
+    real k1 = P[P_LINEAR_DRAG], k2 = P[P_QUADRATIC_DRAG];
+    real s = norm3(v);
+    real e = exp(-k1 * tau);
+    return (k1 * e / (k1 + k2 * s * (R(1.0) - e))) * v;
+#elif defined(HAS_LINEAR_DRAG)
+    return exp(-P[P_LINEAR_DRAG] * tau) * v;
+#else
+    return (R(1.0) / (R(1.0) + P[P_QUADRATIC_DRAG] * norm3(v) * tau)) * v;
+#endif
+}
+#endif
+
+// Full acceleration a(x, v), for Runge-Kutta methods.
+inline real3 accel_full(real3 x, real3 v, __constant real *P) {
+    real3 a = accel_position(x, P);
+#ifdef HAS_LINEAR_DRAG
+    a -= P[P_LINEAR_DRAG] * v;
+#endif
+#ifdef HAS_QUADRATIC_DRAG
+    a -= (P[P_QUADRATIC_DRAG] * norm3(v)) * v;
+#endif
+    return a;
+}
+
+#endif

@@ -1,0 +1,68 @@
+// integrate.h: one time step of one particle under the local forces of forces.h.
+//
+// The integrator is chosen by defines from streamsim/integrators.py, whose
+// coefficient tables arrive as initialiser lists:
+//   INTEGRATOR_SPLITTING: stage s = kick(KICK[s] dt), then drift(DRIFT[s] dt);
+//     a kick is drag_flow(tau/2), v += tau a(x), drag_flow(tau/2) (Strang), so a
+//     symmetric table stays symmetric with drag present.
+//   INTEGRATOR_RK: explicit Runge-Kutta, Butcher matrix on the subdiagonal only:
+//     x_{s+1} = x0 + C[s+1] dt v_s, v_{s+1} = v0 + C[s+1] dt a_s;
+//     x = x0 + dt sum B[s] v_s,     v = v0 + dt sum B[s] a_s.
+// COMPENSATED adds the position update with Kahan summation (Kahan 1965),
+// keeping the rounding error in the carry attribute c.
+#ifndef STREAMSIM_INTEGRATE_H
+#define STREAMSIM_INTEGRATE_H
+#include "forces.h"
+
+inline void drift(real3 *x, real3 *c, real3 dx) {
+#ifdef COMPENSATED
+    real3 y = dx - *c;          // Kahan: y = increment minus the lost low part
+    real3 t = *x + y;
+    *c = (t - *x) - y;
+    *x = t;
+#else
+    *x = *x + dx;
+#endif
+}
+
+inline void kick(real3 x, real3 *v, real tau, __constant real *P) {
+#ifdef HAS_DRAG
+    *v = drag_flow(*v, R(0.5) * tau, P);
+#endif
+    *v = *v + tau * accel_position(x, P);
+#ifdef HAS_DRAG
+    *v = drag_flow(*v, R(0.5) * tau, P);
+#endif
+}
+
+inline void integrate_particle(real3 *x, real3 *v, real3 *c, real dt, __constant real *P) {
+#if defined(INTEGRATOR_SPLITTING)
+    const real K[N_STAGES] = KICK_COEFS;
+    const real D[N_STAGES] = DRIFT_COEFS;
+    for (int s = 0; s < N_STAGES; ++s) {
+        if (K[s] != R(0.0)) kick(*x, v, (real)K[s] * dt, P);
+        if (D[s] != R(0.0)) drift(x, c, ((real)D[s] * dt) * *v);
+    }
+#elif defined(INTEGRATOR_RK)
+    const real C[N_STAGES] = RK_NODES;
+    const real B[N_STAGES] = RK_WEIGHTS;
+    const real3 x0 = *x, v0 = *v;
+    real3 xs = x0, vs = v0;
+    real3 sx = (real3)(R(0.0), R(0.0), R(0.0)), sv = sx;
+    for (int s = 0; s < N_STAGES; ++s) {
+        real3 as = accel_full(xs, vs, P);
+        sx += (real)B[s] * vs;
+        sv += (real)B[s] * as;
+        if (s + 1 < N_STAGES) {
+            xs = x0 + ((real)C[s + 1] * dt) * vs;
+            vs = v0 + ((real)C[s + 1] * dt) * as;
+        }
+    }
+    drift(x, c, dt * sx);
+    *v = v0 + dt * sv;
+#else
+#error "no integrator selected"
+#endif
+}
+
+#endif

@@ -1,0 +1,36 @@
+// particle_io.h: the kernel parameters of the per-particle state, in the one
+// order streamsim/passes/local.py passes them (position, velocity, carry,
+// age, lifetime, births), and load/store helpers. Attributes a scene does not
+// use are not parameters at all.
+#ifndef STREAMSIM_PARTICLE_IO_H
+#define STREAMSIM_PARTICLE_IO_H
+#include "common.h"
+
+#ifdef COMPENSATED
+#define CARRY_IN , __global const real *restrict carry_src
+#define CARRY_OUT , __global real *restrict carry_dst
+#define LOAD_CARRY(i) LOAD3(carry_src, i)
+#define STORE_CARRY(c, i) STORE3(c, carry_dst, i)
+#else
+#define CARRY_IN
+#define CARRY_OUT
+#define LOAD_CARRY(i) ((real3)(R(0.0), R(0.0), R(0.0)))
+#define STORE_CARRY(c, i)
+#endif
+
+#ifdef HAS_EMITTER
+#define SEED_ARGS , const uint seed_lo, const uint seed_hi
+#define LIFE_IN , __global const real *restrict age_src, __global const real *restrict lifetime_src, \
+                  __global const uint *restrict births_src
+#define AGE_OUT , __global real *restrict age_dst
+#define LIFE_OUT AGE_OUT, __global real *restrict lifetime_dst, __global uint *restrict births_dst
+// alive: born at least once and younger than its lifetime
+#define IS_ALIVE(age, life, births) ((births) > 0u && (age) < (life))
+#else
+#define SEED_ARGS
+#define LIFE_IN
+#define AGE_OUT
+#define LIFE_OUT
+#endif
+
+#endif

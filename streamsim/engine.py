@@ -1,0 +1,163 @@
+"""The Python API: a Simulation built from a scene, stepped, read as numpy arrays.
+
+    import streamsim
+    sim = streamsim.Simulation(streamsim.load_scene("scenes/fountain.toml"))
+    sim.run(100)
+    state = sim.state()          # {"position": (N, 3) array, "velocity": ..., ...}
+
+Two backends run the same plan: ``opencl`` (the kernels) and ``numpy`` (each
+pass's numpy twin, float64 by default).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pyopencl as cl
+
+from .device import Device, get_device
+from .errors import DeviceError, NumericalError, SceneError
+from .initial import initial_state
+from .passes.base import StepUniforms
+from .plan import Plan, build_plan
+from .scene import Scene
+from .state import DeviceState
+
+BACKENDS = ("opencl", "numpy")
+
+
+class OpenCLBackend:
+    def __init__(self, plan: Plan, n: int, device: Device, local_size: int | None):
+        self.plan, self.device, self.local_size = plan, device, local_size
+        device.check_precision(plan.precision)
+        total, largest = DeviceState.nbytes(n, plan.attributes, plan.precision)
+        device.check_memory(total, largest)
+        if local_size is not None:
+            if local_size < 1 or local_size > device.cl_device.max_work_group_size:
+                raise DeviceError(f"local size {local_size} is outside 1..."
+                                  f"{device.cl_device.max_work_group_size} for {device.info.name!r}")
+        try:
+            self.state = DeviceState(device.context, device.queue, n, plan.attributes,
+                                     plan.precision)
+        except cl.MemoryError as exc:
+            raise DeviceError(f"device out of memory allocating {total / 2**20:.1f} MiB: {exc}") from None
+        for p in plan.passes:
+            p.build(device.context, plan.precision)
+
+    def load(self, arrays: dict[str, np.ndarray]) -> None:
+        for name in self.state.specs:
+            self.state.upload(name, arrays[name])
+
+    def step(self, uniforms: StepUniforms) -> None:
+        queue = self.device.queue
+        for p in self.plan.passes:
+            p.enqueue(queue, self.state, uniforms, self.local_size)
+            self.state.swap(p.writes)
+
+    def read(self) -> dict[str, np.ndarray]:
+        return self.state.download_all()
+
+    def finish(self) -> None:
+        self.device.queue.finish()
+
+
+class NumpyBackend:
+    def __init__(self, plan: Plan, n: int):
+        self.plan, self.n = plan, n
+        self.arrays: dict[str, np.ndarray] = {}
+        self.scratch: dict[str, np.ndarray] = {}
+        for p in plan.passes:
+            p.build_reference(plan.precision)
+
+    def load(self, arrays):
+        for spec in self.plan.attributes:
+            self.arrays[spec.name] = np.ascontiguousarray(
+                arrays[spec.name], dtype=spec.dtype(self.plan.precision)).reshape(spec.shape(self.n))
+
+    def step(self, uniforms):
+        for p in self.plan.passes:
+            out = p.reference(self.arrays, self.scratch, uniforms)
+            for name, value in out.items():
+                (self.arrays if name in self.arrays else self.scratch)[name] = value
+
+    def read(self):
+        return {k: v.copy() for k, v in self.arrays.items()}
+
+    def finish(self):
+        pass
+
+
+class Simulation:
+    """One scene, one backend, one state; ``step`` advances it, ``state`` reads it."""
+
+    def __init__(self, scene: Scene, backend: str = "opencl", precision: str | None = None,
+                 device: Device | str | None = None, local_size: int | None = None):
+        if backend not in BACKENDS:
+            raise SceneError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
+        if precision is not None and precision not in ("float32", "float64"):
+            raise SceneError(f"precision must be float32 or float64; got {precision!r}")
+        if precision is None:
+            precision = "float64" if backend == "numpy" else scene.precision
+        self.scene, self.backend_name, self.precision = scene, backend, precision
+        self.plan = build_plan(scene, precision)
+        initial = self.plan.initial_state() if hasattr(self.plan, "initial_state") else initial_state(scene)
+        self.n = initial["position"].shape[0]
+        self.mass = initial.get("mass")
+        if backend == "opencl":
+            self.device = device if isinstance(device, Device) else get_device(device)
+            self.backend = OpenCLBackend(self.plan, self.n, self.device, local_size)
+        else:
+            self.device = None
+            self.backend = NumpyBackend(self.plan, self.n)
+        self.backend.load(initial)
+        self.steps_done = 0
+        self.dt = scene.time.dt
+
+    # --- stepping -------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self.steps_done * self.dt     # t = k dt exactly: no drift from summing dt
+
+    def step(self, count: int = 1) -> None:
+        for _ in range(count):
+            self.backend.step(StepUniforms(self.dt, self.time, self.steps_done))
+            self.steps_done += 1
+
+    run = step
+
+    def finish(self) -> None:
+        self.backend.finish()
+
+    # --- state --------------------------------------------------------------------------
+    def state(self) -> dict[str, np.ndarray]:
+        """The current state as numpy arrays (a copy), plus ``alive`` with an emitter."""
+        arrays = self.backend.read()
+        if "births" in arrays:
+            arrays["alive"] = (arrays["births"] > 0) & (arrays["age"] < arrays["lifetime"])
+        if self.mass is not None:
+            arrays["mass"] = self.mass
+        return arrays
+
+    def restore(self, arrays: dict[str, np.ndarray], steps_done: int) -> None:
+        """Load a saved state (a snapshot) and the step it was taken at."""
+        missing = [s.name for s in self.plan.attributes if s.name not in arrays]
+        if missing:
+            raise SceneError(f"snapshot lacks {', '.join(missing)}")
+        self.backend.load(arrays)
+        self.steps_done = int(steps_done)
+
+    def check_finite(self, arrays: dict[str, np.ndarray] | None = None) -> None:
+        """Raise NumericalError naming the step, particle and attribute of the first NaN/Inf."""
+        arrays = self.state() if arrays is None else arrays
+        for name, a in arrays.items():
+            if a.dtype.kind != "f":
+                continue
+            flat = a.reshape(a.shape[0], -1)
+            bad = ~np.isfinite(flat).all(axis=1)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                value = flat[i][~np.isfinite(flat[i])][0]
+                raise NumericalError(f"non-finite {name} ({value}) at particle {i} by step "
+                                     f"{self.steps_done}", step=self.steps_done, index=i,
+                                     attribute=name)
+
+    def describe_plan(self) -> dict:
+        return self.plan.describe(self.n)

@@ -1,0 +1,92 @@
+"""The per-particle passes: emit, integrate, collide, and their fusion, advance.
+
+They share one argument convention (kernels/particle_io.h): n, dt, P, [seed],
+then the src buffer of each attribute read, then the dst buffer of each
+attribute written, attributes in the order of ``ORDER``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyopencl as cl
+
+from ..reference.local import LocalReference
+from .base import Pass, StepUniforms
+
+ORDER = ("position", "velocity", "carry", "age", "lifetime", "births")
+
+
+def ordered(names) -> tuple[str, ...]:
+    return tuple(n for n in ORDER if n in names)
+
+
+@dataclass
+class LocalPass(Pass):
+    """A per-particle pass over the P parameter array (params.py)."""
+    params: np.ndarray | None = field(default=None, repr=False)
+    seed: int = 0
+    uses_seed: bool = False
+    integrator: object = None
+    _p_buffer: cl.Buffer | None = field(default=None, repr=False)
+
+    def build(self, context, precision):
+        super().build(context, precision)
+        host = self.params.astype(self.real)
+        self._p_buffer = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                                   hostbuf=host)
+
+    def build_reference(self, precision):
+        super().build_reference(precision)
+        self._ref = LocalReference(self.defines, self.params, self.integrator, self.real)
+
+    def reference(self, arrays, scratch, uniforms):
+        ref, real = self._ref, self.real
+        x, v = arrays["position"], arrays["velocity"]
+        c = arrays.get("carry", np.zeros_like(x))
+        age, life, births = arrays.get("age"), arrays.get("lifetime"), arrays.get("births")
+        emitting = "HAS_EMITTER" in self.defines
+        if self.name in ("advance", "emit") and emitting:
+            x, v, c, age, life, births = ref.emit(x, v, c, age, life, births, self.seed)
+        if self.name in ("advance", "integrate"):
+            x1, v1, c1 = ref.integrate(x, v, c, uniforms.dt)
+            if emitting:
+                alive = ((births > 0) & (age < life))[:, None]
+                x1, v1, c1 = (np.where(alive, new, old) for new, old in ((x1, x), (v1, v), (c1, c)))
+                age = age + real(uniforms.dt)
+            x, v, c = x1, v1, c1
+        if self.name in ("advance", "collide"):
+            x, v = ref.collide(x, v)
+        out = {"position": x, "velocity": v, "carry": c, "age": age, "lifetime": life,
+               "births": births}
+        return {name: out[name] for name in self.writes}
+
+    def arguments(self, state, uniforms: StepUniforms) -> list:
+        args = [np.uint32(state.n), self.real(uniforms.dt), self._p_buffer]
+        if self.uses_seed:
+            args += [np.uint32(self.seed & 0xFFFFFFFF), np.uint32((self.seed >> 32) & 0xFFFFFFFF)]
+        args += [state.src(name) for name in self.reads]
+        args += [state.dst(name) for name in self.writes]
+        return args
+
+
+def make_local_passes(attributes, defines: dict, params: np.ndarray, seed: int, fuse: bool,
+                      has_emitter: bool, has_boundaries: bool, integrator) -> list[LocalPass]:
+    """The per-particle pipeline for these attributes: one fused pass or up to three."""
+    attrs = ordered(attributes)
+    dynamic = ordered(a for a in attrs if a not in ("age", "lifetime", "births"))
+    life = ordered(a for a in attrs if a in ("age", "lifetime", "births"))
+    common = dict(params=params, seed=seed, integrator=integrator)
+    if fuse:
+        return [LocalPass("advance", reads=attrs, writes=attrs, defines=dict(defines),
+                          uses_seed=has_emitter, **common)]
+    passes = []
+    if has_emitter:
+        passes.append(LocalPass("emit", reads=attrs, writes=attrs, defines=dict(defines),
+                                uses_seed=True, **common))
+    passes.append(LocalPass("integrate", reads=attrs, writes=dynamic + ordered(
+        a for a in life if a == "age"), defines=dict(defines), **common))
+    if has_boundaries:
+        passes.append(LocalPass("collide", reads=("position", "velocity"),
+                                writes=("position", "velocity"), defines=dict(defines), **common))
+    return passes

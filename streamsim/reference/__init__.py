@@ -1,0 +1,1 @@
+"""numpy reference implementations, one module per family of passes."""

@@ -1,0 +1,264 @@
+"""The fountain-like per-particle pipeline in numpy, written for speed: the benchmark's baseline.
+
+``streamsim bench throughput`` compares the OpenCL engine against this class,
+so it has to be what a competent numpy user would write, not a strawman:
+every operation is a ufunc with ``out=`` into preallocated arrays, nothing
+allocates per step except the index list of particles that hit a plane, and
+there is no Python loop over particles. The one Python loop is over *chunks*
+of ``chunk`` particles (16 Ki by default): each chunk runs the whole step
+while its position and velocity rows and the scratch rows are in the L1/L2
+cache, which on this machine is about twice as fast as whole-array passes,
+where every temporary would be a round trip to L3/DRAM (cache blocking, the
+same reason numexpr evaluates in blocks). numpy's elementwise loops are
+single-threaded; thread settings (OPENBLAS_NUM_THREADS...) only matter for
+the per-chunk plane distance, a (chunk, 3) @ (3,) BLAS gemv.
+
+One step, for every particle (semantics of the engine's default integrator,
+``symplectic_euler`` in streamsim/integrators.py, with drag applied by its
+exact flow, half before and half after the kick):
+
+1. emitter (optional): ``age += dt``; a particle with ``age >= lifetime`` is
+   reborn at the emitter centre with a velocity in the emitter's cone, a new
+   lifetime and age 0 (numpy's Generator: statistically, not bit-, equal to
+   the engine's counter-based draws);
+2. kick, v' = g - k1 v - k2 |v| v: ``v <- D(h/2) v``, ``v <- v + g h``,
+   ``v <- D(h/2) v`` with the exact drag flow over a time ``tau``
+       D(tau) v = v exp(-k1 tau) / (1 + k2 |v| tau phi1(k1 tau)),
+       phi1(z) = (1 - exp(-z)) / z,
+   the solution of s' = -k1 s - k2 s^2 for the speed s along a fixed direction
+   (Bernoulli equation; with k2 = 0 it is one multiply by exp(-k1 h) per half,
+   folded into a single affine map ``v <- c v + b``);
+3. drift (symplectic Euler): ``x <- x + h v``;
+4. planes, for each plane (point p, unit normal n towards the allowed side):
+   d = (x - p).n; where d < 0 the particle is put back on the plane,
+   ``x <- x - d n``, and if it is also approaching (v.n < 0) it bounces:
+   the normal velocity is reversed and scaled by the restitution e, the
+   tangential one scaled by (1 - friction f):
+       v <- (1 - f) (v - (v.n) n) - e (v.n) n = (1 - f) v - (1 - f + e)(v.n) n.
+   Chunks with few hits update the hit rows by fancy indexing; chunks with
+   many (a resting layer on the ground) use masked whole-chunk arithmetic;
+   both evaluate the same expression per element, so the result does not
+   depend on which path (or chunk size) ran.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FountainEmitter", "NumpyFountain"]
+
+# Fraction of a chunk above which the plane response switches from fancy
+# indexing on the hit rows to masked arithmetic over the whole chunk: fancy
+# indexing costs roughly ten contiguous passes per hit row, so the crossover is
+# near one hit in ten (measured on the 2-core benchmark machine).
+_DENSE_FRACTION = 0.1
+
+
+def _phi1(z: float) -> float:
+    """(1 - exp(-z)) / z, 1 at z = 0, without cancellation (expm1)."""
+    return 1.0 if z == 0.0 else float(-np.expm1(-z) / z)
+
+
+@dataclass(frozen=True)
+class FountainEmitter:
+    """A point emitter: births at ``center`` with speed in [speed_min, speed_max] inside a
+    cone of half-angle ``cone_angle`` (degrees) about ``direction``, lifetimes uniform in
+    [lifetime_min, lifetime_max]."""
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    direction: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    cone_angle: float = 15.0
+    speed_min: float = 4.0
+    speed_max: float = 5.0
+    lifetime_min: float = 1.5
+    lifetime_max: float = 2.5
+
+
+class NumpyFountain:
+    """N particles under uniform gravity, linear and quadratic drag, one or more planes.
+
+    ``plane_point``/``plane_normal`` are (3,) for one plane or (P, 3) for several
+    (normals are normalised here). State: ``position``, ``velocity`` (N, 3) and,
+    with an emitter, ``age``, ``lifetime`` (N,), all of ``dtype``. Without an
+    emitter the particles start uniformly in the box [-1, 1] x [0, 2] x [-1, 1]
+    above the first plane's point, with velocities uniform in [-1, 1]^3;
+    ``set_state`` replaces them.
+    """
+
+    def __init__(self, n: int, g=(0.0, -9.81, 0.0), k_linear: float = 0.0,
+                 k_quadratic: float = 0.0, plane_point=(0.0, 0.0, 0.0),
+                 plane_normal=(0.0, 1.0, 0.0), restitution: float = 0.5,
+                 friction: float = 0.0, dt: float = 1e-3, dtype=np.float32,
+                 emitter: FountainEmitter | None = None, chunk: int = 16384, seed: int = 0):
+        if n < 1 or chunk < 1:
+            raise ValueError("n and chunk must be >= 1")
+        if k_linear < 0 or k_quadratic < 0:
+            raise ValueError("drag coefficients must be >= 0")
+        self.n, self.dt, self.dtype = int(n), float(dt), np.dtype(dtype)
+        self.chunk = min(int(chunk), self.n)
+        self.k_linear, self.k_quadratic = float(k_linear), float(k_quadratic)
+        self.restitution, self.friction = float(restitution), float(friction)
+        self.emitter = emitter
+        self.rng = np.random.default_rng(seed)
+        real = self.dtype.type
+        self._real = real
+
+        points = np.atleast_2d(np.asarray(plane_point, dtype=np.float64))
+        normals = np.atleast_2d(np.asarray(plane_normal, dtype=np.float64))
+        if points.shape != normals.shape or points.shape[1] != 3:
+            raise ValueError("plane_point and plane_normal must both be (3,) or (P, 3)")
+        normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+        self.plane_normals = normals.astype(self.dtype)
+        # d = x.n - p.n < 0 is tested as x.n < p.n (equivalent in IEEE arithmetic).
+        self.plane_offsets = [real(np.dot(p, nn)) for p, nn in zip(points, normals)]
+
+        h = self.dt
+        self.g = np.asarray(g, dtype=np.float64)
+        half = np.exp(-self.k_linear * h / 2)              # exp(-k1 h/2), step 2
+        # Quadratic drag needs |v| before and after the kick; without it the whole
+        # kick is the affine map v <- half^2 v + half h g.
+        self._scale = real(half * half)
+        self._half = real(half)
+        self._quad = real(self.k_quadratic * (h / 2) * _phi1(self.k_linear * h / 2))
+        shift = (half if self.k_quadratic == 0.0 else 1.0) * h * self.g
+        # g h added as rows of a (chunk, 3) block: a contiguous add (a (3,) broadcast runs
+        # numpy's inner loop over 3 elements at a time and is ~10x slower).
+        self._shift_rows = np.tile(shift.astype(self.dtype), (self.chunk, 1))
+        self._h = real(h)
+        self._keep_t = real(1.0 - self.friction)
+        self._bounce = real(-(1.0 - self.friction + self.restitution))
+
+        c = self.chunk
+        self._tmp3 = np.empty((c, 3), self.dtype)
+        self._d = np.empty(c, self.dtype)
+        self._s = np.empty(c, self.dtype)
+        self._s2 = np.empty(c, self.dtype)
+        self._hit = np.empty(c, bool)
+        self._approach = np.empty(c, bool)
+
+        self.position = np.empty((self.n, 3), self.dtype)
+        self.velocity = np.empty((self.n, 3), self.dtype)
+        if emitter is not None:
+            self.age = np.empty(self.n, self.dtype)
+            self.lifetime = np.empty(self.n, self.dtype)
+            idx = np.arange(self.n)
+            self._birth(idx)
+            # Steady state from the start: ages spread over each lifetime, with the
+            # ballistic state a particle of that age would have (gravity only).
+            self.age[:] = self.rng.random(self.n) * self.lifetime
+            a = self.age.astype(np.float64)[:, None]
+            self.position[:] = self.position + self.velocity * a + 0.5 * self.g * a * a
+            self.velocity[:] = self.velocity + self.g * a
+        else:
+            lo = points[0] + np.array([-1.0, 0.0, -1.0])
+            self.position[:] = lo + self.rng.random((self.n, 3)) * np.array([2.0, 2.0, 2.0])
+            self.velocity[:] = self.rng.uniform(-1.0, 1.0, (self.n, 3))
+        self.steps_taken = 0
+
+    # -- state -------------------------------------------------------------------
+    def set_state(self, position, velocity) -> None:
+        self.position[:] = position
+        self.velocity[:] = velocity
+
+    def _birth(self, idx: np.ndarray) -> None:
+        """New particles at indices ``idx``: emitter centre, velocity in the cone."""
+        e = self.emitter
+        k = idx.size
+        axis = np.asarray(e.direction, np.float64)
+        axis = axis / np.linalg.norm(axis)
+        # Orthonormal frame (axis, u, w); uniform direction in the cone by area.
+        helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        u = np.cross(axis, helper)
+        u /= np.linalg.norm(u)
+        w = np.cross(axis, u)
+        cos_max = np.cos(np.radians(e.cone_angle))
+        cos_t = 1.0 - self.rng.random(k) * (1.0 - cos_max)
+        sin_t = np.sqrt(np.maximum(0.0, 1.0 - cos_t * cos_t))
+        phi = self.rng.random(k) * (2 * np.pi)
+        speed = e.speed_min + self.rng.random(k) * (e.speed_max - e.speed_min)
+        dirs = (cos_t[:, None] * axis + (sin_t * np.cos(phi))[:, None] * u
+                + (sin_t * np.sin(phi))[:, None] * w)
+        self.position[idx] = e.center
+        self.velocity[idx] = speed[:, None] * dirs
+        self.age[idx] = 0
+        self.lifetime[idx] = e.lifetime_min + self.rng.random(k) * (e.lifetime_max - e.lifetime_min)
+
+    # -- the step ----------------------------------------------------------------
+    def step(self, steps: int = 1) -> None:
+        for _ in range(steps):
+            for start in range(0, self.n, self.chunk):
+                self._step_chunk(start, min(start + self.chunk, self.n))
+            self.steps_taken += 1
+
+    def _drag(self, v: np.ndarray, m: int) -> None:
+        """v <- D(h/2) v with quadratic drag: v *= half / (1 + quad |v|)."""
+        s, s2 = self._s[:m], self._s2[:m]
+        np.matmul(np.square(v, out=self._tmp3[:m]), np.ones(3, self.dtype), out=s)   # |v|^2
+        np.sqrt(s, out=s)
+        np.multiply(s, self._quad, out=s)
+        np.add(s, 1, out=s)
+        np.divide(self._half, s, out=s2)
+        np.multiply(v, s2[:, None], out=v)
+
+    def _step_chunk(self, lo: int, hi: int) -> None:
+        m = hi - lo
+        x, v = self.position[lo:hi], self.velocity[lo:hi]
+        tmp = self._tmp3[:m]
+
+        if self.emitter is not None:                                          # step 1
+            age = self.age[lo:hi]
+            np.add(age, self._h, out=age)
+            dead = np.greater_equal(age, self.lifetime[lo:hi], out=self._hit[:m])
+            if dead.any():
+                self._birth(lo + np.flatnonzero(dead))
+
+        if self.k_quadratic == 0.0:                                           # step 2
+            np.multiply(v, self._scale, out=v)
+        else:
+            self._drag(v, m)
+        np.add(v, self._shift_rows[:m], out=v)
+        if self.k_quadratic != 0.0:
+            self._drag(v, m)
+
+        np.multiply(v, self._h, out=tmp)                                      # step 3
+        np.add(x, tmp, out=x)
+
+        for normal, offset in zip(self.plane_normals, self.plane_offsets):    # step 4
+            xn = np.matmul(x, normal, out=self._d[:m])                      # x.n
+            hit = np.less(xn, offset, out=self._hit[:m])                     # d < 0
+            count = np.count_nonzero(hit)
+            if count == 0:
+                continue
+            if count < _DENSE_FRACTION * m:
+                idx = np.flatnonzero(hit)
+                xi, vi, di = x[idx], v[idx], xn[idx] - offset
+                xi -= di[:, None] * normal
+                vn = vi @ normal
+                approaching = vn < 0
+                vi = np.where(approaching[:, None],
+                              vi * self._keep_t + (self._bounce * vn)[:, None] * normal, vi)
+                x[idx], v[idx] = xi, vi
+            else:
+                d = np.subtract(xn, offset, out=xn)
+                np.minimum(d, 0, out=d)                   # 0 where not penetrating
+                np.multiply(d[:, None], normal, out=tmp)
+                np.subtract(x, tmp, out=x)
+                vn = np.matmul(v, normal, out=self._s[:m])
+                approach = np.less(vn, 0, out=self._approach[:m])
+                np.logical_and(approach, hit, out=approach)
+                np.multiply(vn, self._bounce, out=vn)
+                np.multiply(v, self._keep_t, out=tmp)
+                np.add(tmp, vn[:, None] * normal, out=tmp)
+                np.copyto(v, tmp, where=approach[:, None])
+
+    # -- the traffic model -------------------------------------------------------
+    def bytes_per_step(self) -> int:
+        """Bytes a fused one-kernel step must move: every attribute read once and written
+        once (position and velocity, 3 components each; age read and written and lifetime
+        read, with an emitter). Births and the plane response touch a small fraction of
+        rows and are not counted. This is the same model the engine's plan reports, so
+        GB/s from either side are comparable and bounded by the triad."""
+        per = 2 * 3 + 2 * 3
+        if self.emitter is not None:
+            per += 2 + 1
+        return self.n * per * self.dtype.itemsize

@@ -1,0 +1,136 @@
+"""The camera: look-at view and perspective projection matrices (numpy, float64).
+
+OpenGL conventions: right-handed eye space looking down -z, clip space
+[-1, 1]^3, column vectors (``clip = P @ V @ [x, y, z, 1]``). The matrices are
+uploaded transposed (GLSL is column-major). A pixel's centre is
+``px = (ndc_x + 1) / 2 * width``, ``row = (1 - ndc_y) / 2 * height`` (rows top-down).
+
+``auto_frame(points)`` fits the bounding sphere of the points in the field of
+view (both the vertical and the horizontal one) from a default direction: 25
+degrees above the horizon, 30 degrees round from the -y side (z-up) or the +z
+side (y-up).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SceneError
+
+
+def look_at(eye, target, up) -> np.ndarray:
+    """4x4 view matrix taking world to eye space (camera at the origin looking down -z)."""
+    eye, target, up = (np.asarray(a, np.float64) for a in (eye, target, up))
+    f = target - eye
+    if not np.linalg.norm(f) > 0:
+        raise SceneError("render.camera: eye and target coincide")
+    f = f / np.linalg.norm(f)
+    s = np.cross(f, up)
+    if not np.linalg.norm(s) > 1e-9:
+        raise SceneError("render.camera: up is parallel to the view direction")
+    s = s / np.linalg.norm(s)
+    u = np.cross(s, f)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+    m[:3, 3] = -m[:3, :3] @ eye
+    return m
+
+
+def perspective(fov_deg: float, aspect: float, near: float, far: float) -> np.ndarray:
+    """4x4 OpenGL perspective projection; ``fov_deg`` is the vertical field of view."""
+    if not (0 < fov_deg < 180 and 0 < near < far):
+        raise SceneError(f"render.camera: need 0 < fov_deg < 180 and 0 < near < far "
+                         f"(got fov_deg={fov_deg}, near={near}, far={far})")
+    f = 1.0 / math.tan(math.radians(fov_deg) / 2)
+    m = np.zeros((4, 4))
+    m[0, 0] = f / aspect
+    m[1, 1] = f
+    m[2, 2] = (far + near) / (near - far)
+    m[2, 3] = 2 * far * near / (near - far)
+    m[3, 2] = -1.0
+    return m
+
+
+@dataclass
+class Camera:
+    eye: tuple
+    target: tuple
+    up: tuple = (0.0, 0.0, 1.0)
+    fov_deg: float = 40.0
+    near: float | None = None     # None: from the eye-target distance
+    far: float | None = None
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Camera":
+        known = {"eye", "target", "up", "fov_deg", "near", "far"}
+        unknown = set(d) - known
+        if unknown:
+            raise SceneError(f"render.camera: unknown key(s) {sorted(unknown)}; "
+                             f"known: {sorted(known)}")
+        if "eye" not in d or "target" not in d:
+            raise SceneError("render.camera: needs eye and target")
+        return cls(**{k: (tuple(float(x) for x in v) if k in ("eye", "target", "up") else v)
+                      for k, v in d.items()})
+
+    @property
+    def distance(self) -> float:
+        return float(np.linalg.norm(np.subtract(self.target, self.eye)))
+
+    def clip_range(self) -> tuple[float, float]:
+        d = self.distance
+        return (self.near if self.near is not None else 0.01 * d,
+                self.far if self.far is not None else 100.0 * d)
+
+    def view(self) -> np.ndarray:
+        return look_at(self.eye, self.target, self.up)
+
+    def projection(self, aspect: float) -> np.ndarray:
+        near, far = self.clip_range()
+        return perspective(self.fov_deg, aspect, near, far)
+
+
+def default_direction(up) -> np.ndarray:
+    """Unit vector from the target towards the eye for auto framing."""
+    up = np.asarray(up, np.float64)
+    up = up / np.linalg.norm(up)
+    if abs(up[2]) > 0.9:
+        h = np.array([0.0, -1.0, 0.0])
+    elif abs(up[1]) > 0.9:
+        h = np.array([0.0, 0.0, 1.0])
+    else:
+        h = np.cross(up, [0.0, 0.0, 1.0])
+    h = h - (h @ up) * up
+    h /= np.linalg.norm(h)
+    azim, elev = math.radians(30.0), math.radians(25.0)
+    h = h * math.cos(azim) + np.cross(up, h) * math.sin(azim)   # rotate about up
+    d = h * math.cos(elev) + up * math.sin(elev)
+    return d / np.linalg.norm(d)
+
+
+def bounding_sphere(points) -> tuple[np.ndarray, float]:
+    """Centre of the bounding box and the largest distance from it (a sphere containing all)."""
+    p = np.asarray(points, np.float64).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if len(p) == 0:
+        return np.zeros(3), 1.0
+    centre = (p.min(axis=0) + p.max(axis=0)) / 2
+    radius = float(np.sqrt(((p - centre) ** 2).sum(axis=1).max()))
+    return centre, radius
+
+
+def auto_frame(points, aspect: float = 1.0, fov_deg: float = 40.0, up=(0.0, 0.0, 1.0),
+               direction=None, margin: float = 1.05, min_radius: float = 1e-3) -> Camera:
+    """A camera whose view cone contains the bounding sphere of ``points`` (+ margin)."""
+    centre, radius = bounding_sphere(points)
+    radius = max(radius, min_radius) * margin
+    half_v = math.radians(fov_deg) / 2
+    half_h = math.atan(math.tan(half_v) * aspect)
+    dist = radius / math.sin(min(half_v, half_h))
+    d = default_direction(up) if direction is None else np.asarray(direction, np.float64)
+    d = d / np.linalg.norm(d)
+    eye = centre + dist * d
+    near = dist * 0.05          # generous: particles may later come closer than the sphere
+    return Camera(eye=tuple(eye), target=tuple(centre), up=tuple(float(x) for x in up),
+                  fov_deg=fov_deg, near=near, far=dist * 100.0)
