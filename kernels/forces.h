@@ -37,14 +37,15 @@ inline real3 accel_position(real3 x, __constant real *P) {
 #define HAS_DRAG
 // Exact solution over time tau of dv/dt = -k1 v - k2 |v| v (direction fixed,
 // speed s obeys the Bernoulli equation s' = -k1 s - k2 s^2):
-//   s(tau) = k1 s e / (k1 + k2 s (1 - e)),  e = exp(-k1 tau);
+//   s(tau) = k1 s e / (k1 + k2 s (1 - e)),  e = exp(-k1 tau), 1 - e = -expm1(-k1 tau)
+//   (expm1 keeps 1 - e accurate when k1 tau is small);
 // with k1 = 0 it is s / (1 + k2 s tau), with k2 = 0 it is s e.
 inline real3 drag_flow(real3 v, real tau, __constant real *P) {
 #if defined(HAS_LINEAR_DRAG) && defined(HAS_QUADRATIC_DRAG)
     real k1 = P[P_LINEAR_DRAG], k2 = P[P_QUADRATIC_DRAG];
     real s = norm3(v);
-    real e = exp(-k1 * tau);
-    return (k1 * e / (k1 + k2 * s * (R(1.0) - e))) * v;
+    real e = exp(-k1 * tau), one_minus_e = -expm1(-k1 * tau);
+    return (k1 * e / (k1 + k2 * s * one_minus_e)) * v;
 #elif defined(HAS_LINEAR_DRAG)
     return exp(-P[P_LINEAR_DRAG] * tau) * v;
 #else

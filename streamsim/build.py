@@ -37,7 +37,10 @@ def _format_define(key: str, value) -> str:
 def build_options(defines: Mapping[str, object] | None, precision: str) -> list[str]:
     if precision not in PRECISIONS:
         raise StreamsimError(f"precision must be float32 or float64, got {precision!r}")
-    opts = [f"-I{KERNEL_DIR}", f"-DREAL={PRECISIONS[precision]}"]
+    # Correctly rounded float32 division and sqrt on every device: results then depend
+    # only on the operation order, which the numpy reference repeats.
+    opts = [f"-I{KERNEL_DIR}", f"-DREAL={PRECISIONS[precision]}",
+            "-cl-fp32-correctly-rounded-divide-sqrt"]
     if precision == "float64":
         opts.append("-DREAL_IS_DOUBLE")
     for key, value in sorted((defines or {}).items()):
@@ -68,4 +71,4 @@ def build_program(ctx: cl.Context, name: str, defines: Mapping[str, object] | No
 def build_pass(ctx: cl.Context, name: str, defines: Mapping[str, object] | None = None,
                precision: str = "float32") -> cl.Kernel:
     """The kernel ``name`` from ``kernels/name.cl`` (kernel named like its file)."""
-    return getattr(build_program(ctx, name, defines, precision), name)
+    return cl.Kernel(build_program(ctx, name, defines, precision), name)

@@ -98,14 +98,22 @@ class Simulation:
             precision = "float64" if backend == "numpy" else scene.precision
         self.scene, self.backend_name, self.precision = scene, backend, precision
         self.plan = build_plan(scene, precision)
-        initial = self.plan.initial_state() if hasattr(self.plan, "initial_state") else initial_state(scene)
+        if backend == "opencl":
+            # Device checks (fp64, memory for the count the scene asks for) come before
+            # any allocation, host or device.
+            self.device = device if isinstance(device, Device) else get_device(device)
+            self.device.check_precision(precision)
+            if scene.particles.layout != "file" and scene.particles.count:
+                self.device.check_memory(*DeviceState.nbytes(scene.particles.count,
+                                                             self.plan.attributes, precision))
+        else:
+            self.device = None
+        initial = self.plan.initial_state() if self.plan.initial_state else initial_state(scene)
         self.n = initial["position"].shape[0]
         self.mass = initial.get("mass")
         if backend == "opencl":
-            self.device = device if isinstance(device, Device) else get_device(device)
             self.backend = OpenCLBackend(self.plan, self.n, self.device, local_size)
         else:
-            self.device = None
             self.backend = NumpyBackend(self.plan, self.n)
         self.backend.load(initial)
         self.steps_done = 0
@@ -158,6 +166,9 @@ class Simulation:
                 raise NumericalError(f"non-finite {name} ({value}) at particle {i} by step "
                                      f"{self.steps_done}", step=self.steps_done, index=i,
                                      attribute=name)
+
+    def plan_attribute_names(self) -> set[str]:
+        return {s.name for s in self.plan.attributes}
 
     def describe_plan(self) -> dict:
         return self.plan.describe(self.n)

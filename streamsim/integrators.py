@@ -4,7 +4,7 @@ Two families, each defined by a coefficient table that both the OpenCL
 kernels (as -D initialiser lists) and the numpy reference loop over:
 
 * ``splitting``: a sequence of kicks and drifts, stage s = kick(K[s]*dt) then
-  drift(D[s]*dt). A kick applies the position-dependent acceleration; drag
+  drift(D[s]*dt) (a zero drift is skipped). A kick applies the position-dependent acceleration; drag
   (the only velocity-dependent force) is applied inside each kick by its exact
   flow, half before and half after (Strang splitting), so a symmetric table
   keeps its order with drag present.
@@ -42,10 +42,14 @@ class Integrator:
 
     @property
     def force_evaluations(self) -> int:
-        """Acceleration evaluations per step (a gather pass each, for N-body)."""
+        """Acceleration evaluations per step (a gather pass each, for N-body).
+
+        For a splitting method, one per non-zero drift: each drift makes a new
+        position, whose acceleration serves every kick until the next drift
+        (the last one carried into the next step's first kick)."""
         if self.family == "rk":
             return len(self.weights)
-        return sum(1 for k in self.kicks if k != 0.0)
+        return sum(1 for d in self.drifts if d != 0.0)
 
     def defines(self) -> dict:
         """-D defines selecting this integrator in kernels/integrate.h."""
@@ -84,8 +88,11 @@ register(Integrator(
     "yoshida4", "splitting", order=4, symplectic=True, time_reversible=True,
     doc="Yoshida (1990) fourth-order symplectic: leapfrog composed with steps w1, w0, w1 "
         "(w1 = 1/(2 - 2^(1/3)), w0 = -2^(1/3) w1). Three force evaluations per step.",
-    kicks=(_W1 / 2, (_W1 + _W0) / 2, (_W0 + _W1) / 2, _W1 / 2),
-    drifts=(_W1, _W0, _W1, 0.0)))
+    # Three leapfrog substeps, written out: the adjacent half-kicks K(w1/2) K(w0/2) are
+    # not merged, because with drag inside a kick (Strang) K(a) K(b) != K(a + b), and
+    # merging them would break the symmetric composition (it measured second order).
+    kicks=(_W1 / 2, _W1 / 2, _W0 / 2, _W0 / 2, _W1 / 2, _W1 / 2),
+    drifts=(_W1, 0.0, _W0, 0.0, _W1, 0.0)))
 register(Integrator(
     "rk4", "rk", order=4, symplectic=False, time_reversible=False,
     doc="Classical fourth-order Runge-Kutta (nodes 0, 1/2, 1/2, 1; weights 1/6, 1/3, 1/3, "

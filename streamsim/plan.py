@@ -30,6 +30,8 @@ class Plan:
     notes: list[str] = field(default_factory=list)
     # how to compute diagnostics beyond the generic ones (set by physics families)
     extra_diagnostics: Callable | None = None
+    # a family that builds its own initial state (N-body generators, SPH setups)
+    initial_state: Callable[[], dict] | None = None
 
     def bytes_per_particle_step(self, state_like) -> int:
         return sum(p.bytes_per_particle(state_like) for p in self.passes)

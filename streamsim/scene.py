@@ -173,8 +173,6 @@ class Particles:
                                  f"max={list(self.max)}")
         if self.layout == "file" and not self.file:
             raise ValueError("file: is required when layout = \"file\"")
-        if self.layout not in ("file",) and self.layout and self.count == 0:
-            raise ValueError("count: must be >= 1")
 
 
 @dataclass(frozen=True, kw_only=True)

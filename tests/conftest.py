@@ -23,3 +23,26 @@ def cl_ctx(device):
 @pytest.fixture(scope="session")
 def queue(device):
     return device.queue
+
+
+# --- GL (rendering): one fixture owns the context -----------------------------
+@pytest.fixture(scope="session")
+def gl_ctx():
+    """The session's one headless ModernGL context (EGL); skips where EGL is missing."""
+    from streamsim.errors import RenderUnavailable
+    from streamsim.render.context import create_context
+
+    try:
+        ctx = create_context()
+    except RenderUnavailable as exc:
+        pytest.skip(f"render tests skipped: {exc}")
+    yield ctx
+    ctx.release()
+
+
+@pytest.fixture
+def gl(gl_ctx):
+    """The GL context for one test, with ``ctx.error`` checked before and after it."""
+    assert gl_ctx.error == "GL_NO_ERROR"
+    yield gl_ctx
+    assert gl_ctx.error == "GL_NO_ERROR"

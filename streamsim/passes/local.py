@@ -18,6 +18,7 @@ ORDER = ("position", "velocity", "carry", "age", "lifetime", "births")
 
 
 def ordered(names) -> tuple[str, ...]:
+    names = set(names)
     return tuple(n for n in ORDER if n in names)
 
 

@@ -125,34 +125,46 @@ class NumpyFountain:
         # numpy's inner loop over 3 elements at a time and is ~10x slower).
         self._shift_rows = np.tile(shift.astype(self.dtype), (self.chunk, 1))
         self._h = real(h)
+        self._ones3 = np.ones(3, self.dtype)
         self._keep_t = real(1.0 - self.friction)
         self._bounce = real(-(1.0 - self.friction + self.restitution))
 
-        c = self.chunk
-        self._tmp3 = np.empty((c, 3), self.dtype)
-        self._d = np.empty(c, self.dtype)
+        c, n = self.chunk, self.n
+        self._tmp3 = np.empty((c, 3), self.dtype)            # per-chunk scratch
         self._s = np.empty(c, self.dtype)
         self._s2 = np.empty(c, self.dtype)
-        self._hit = np.empty(c, bool)
-        self._approach = np.empty(c, bool)
+        self._xn = np.empty(n, self.dtype)                   # x.n for the plane being tested
+        self._hit = np.empty(n, bool)
+        self._approach = np.empty(n, bool)
+        self._col = np.empty(n, self.dtype)                  # whole-array scratch (dense path)
+        self._col2 = np.empty(n, self.dtype)
 
-        self.position = np.empty((self.n, 3), self.dtype)
-        self.velocity = np.empty((self.n, 3), self.dtype)
+        self.position = np.empty((n, 3), self.dtype)
+        self.velocity = np.empty((n, 3), self.dtype)
+        self._row_dtype = np.dtype((np.void, 3 * self.dtype.itemsize))
+        self._rows_x = self.position.view(self._row_dtype).reshape(n)   # one item per row
+        self._rows_v = self.velocity.view(self._row_dtype).reshape(n)
         if emitter is not None:
-            self.age = np.empty(self.n, self.dtype)
-            self.lifetime = np.empty(self.n, self.dtype)
-            idx = np.arange(self.n)
-            self._birth(idx)
+            axis = np.asarray(emitter.direction, np.float64)
+            axis = axis / np.linalg.norm(axis)
+            helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+            u = np.cross(axis, helper)
+            u /= np.linalg.norm(u)
+            self._frame = (axis, u, np.cross(axis, u))       # cone axis and two orthonormals
+            self.age = np.empty(n, self.dtype)
+            self.lifetime = np.empty(n, self.dtype)
+            self._dead = np.empty(n, bool)
+            self._birth(np.arange(n))
             # Steady state from the start: ages spread over each lifetime, with the
             # ballistic state a particle of that age would have (gravity only).
-            self.age[:] = self.rng.random(self.n) * self.lifetime
+            self.age[:] = self.rng.random(n) * self.lifetime
             a = self.age.astype(np.float64)[:, None]
             self.position[:] = self.position + self.velocity * a + 0.5 * self.g * a * a
             self.velocity[:] = self.velocity + self.g * a
         else:
             lo = points[0] + np.array([-1.0, 0.0, -1.0])
-            self.position[:] = lo + self.rng.random((self.n, 3)) * np.array([2.0, 2.0, 2.0])
-            self.velocity[:] = self.rng.uniform(-1.0, 1.0, (self.n, 3))
+            self.position[:] = lo + self.rng.random((n, 3)) * 2.0
+            self.velocity[:] = self.rng.uniform(-1.0, 1.0, (n, 3))
         self.steps_taken = 0
 
     # -- state -------------------------------------------------------------------
@@ -161,16 +173,9 @@ class NumpyFountain:
         self.velocity[:] = velocity
 
     def _birth(self, idx: np.ndarray) -> None:
-        """New particles at indices ``idx``: emitter centre, velocity in the cone."""
-        e = self.emitter
-        k = idx.size
-        axis = np.asarray(e.direction, np.float64)
-        axis = axis / np.linalg.norm(axis)
-        # Orthonormal frame (axis, u, w); uniform direction in the cone by area.
-        helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        u = np.cross(axis, helper)
-        u /= np.linalg.norm(u)
-        w = np.cross(axis, u)
+        """New particles at indices ``idx``: emitter centre, velocity uniform (by solid
+        angle) in the cone, speed and lifetime uniform in their ranges, age 0."""
+        e, (axis, u, w), k = self.emitter, self._frame, idx.size
         cos_max = np.cos(np.radians(e.cone_angle))
         cos_t = 1.0 - self.rng.random(k) * (1.0 - cos_max)
         sin_t = np.sqrt(np.maximum(0.0, 1.0 - cos_t * cos_t))
@@ -185,33 +190,28 @@ class NumpyFountain:
 
     # -- the step ----------------------------------------------------------------
     def step(self, steps: int = 1) -> None:
+        x, v, xn, hit = self.position, self.velocity, self._xn, self._hit
+        normal0, offset0 = self.plane_normals[0], self.plane_offsets[0]
         for _ in range(steps):
-            for start in range(0, self.n, self.chunk):
-                self._step_chunk(start, min(start + self.chunk, self.n))
+            if self.emitter is not None:                                      # step 1
+                np.add(self.age, self._h, out=self.age)
+                dead = np.greater_equal(self.age, self.lifetime, out=self._dead)
+                if dead.any():
+                    self._birth(np.flatnonzero(dead))
+            for lo in range(0, self.n, self.chunk):                          # steps 2-4
+                hi = min(lo + self.chunk, self.n)
+                self._kick_drift(x[lo:hi], v[lo:hi], hi - lo)
+                # The first plane's test while the chunk is in cache: x.n < p.n <=> d < 0.
+                np.matmul(x[lo:hi], normal0, out=xn[lo:hi])
+                np.less(xn[lo:hi], offset0, out=hit[lo:hi])
+            self._respond(normal0, offset0)
+            for normal, offset in zip(self.plane_normals[1:], self.plane_offsets[1:]):
+                np.matmul(x, normal, out=xn)
+                np.less(xn, offset, out=hit)
+                self._respond(normal, offset)
             self.steps_taken += 1
 
-    def _drag(self, v: np.ndarray, m: int) -> None:
-        """v <- D(h/2) v with quadratic drag: v *= half / (1 + quad |v|)."""
-        s, s2 = self._s[:m], self._s2[:m]
-        np.matmul(np.square(v, out=self._tmp3[:m]), np.ones(3, self.dtype), out=s)   # |v|^2
-        np.sqrt(s, out=s)
-        np.multiply(s, self._quad, out=s)
-        np.add(s, 1, out=s)
-        np.divide(self._half, s, out=s2)
-        np.multiply(v, s2[:, None], out=v)
-
-    def _step_chunk(self, lo: int, hi: int) -> None:
-        m = hi - lo
-        x, v = self.position[lo:hi], self.velocity[lo:hi]
-        tmp = self._tmp3[:m]
-
-        if self.emitter is not None:                                          # step 1
-            age = self.age[lo:hi]
-            np.add(age, self._h, out=age)
-            dead = np.greater_equal(age, self.lifetime[lo:hi], out=self._hit[:m])
-            if dead.any():
-                self._birth(lo + np.flatnonzero(dead))
-
+    def _kick_drift(self, x: np.ndarray, v: np.ndarray, m: int) -> None:
         if self.k_quadratic == 0.0:                                           # step 2
             np.multiply(v, self._scale, out=v)
         else:
@@ -219,37 +219,67 @@ class NumpyFountain:
         np.add(v, self._shift_rows[:m], out=v)
         if self.k_quadratic != 0.0:
             self._drag(v, m)
-
-        np.multiply(v, self._h, out=tmp)                                      # step 3
+        tmp = np.multiply(v, self._h, out=self._tmp3[:m])                      # step 3
         np.add(x, tmp, out=x)
 
-        for normal, offset in zip(self.plane_normals, self.plane_offsets):    # step 4
-            xn = np.matmul(x, normal, out=self._d[:m])                      # x.n
-            hit = np.less(xn, offset, out=self._hit[:m])                     # d < 0
-            count = np.count_nonzero(hit)
-            if count == 0:
-                continue
-            if count < _DENSE_FRACTION * m:
-                idx = np.flatnonzero(hit)
-                xi, vi, di = x[idx], v[idx], xn[idx] - offset
-                xi -= di[:, None] * normal
-                vn = vi @ normal
-                approaching = vn < 0
-                vi = np.where(approaching[:, None],
-                              vi * self._keep_t + (self._bounce * vn)[:, None] * normal, vi)
-                x[idx], v[idx] = xi, vi
-            else:
-                d = np.subtract(xn, offset, out=xn)
-                np.minimum(d, 0, out=d)                   # 0 where not penetrating
-                np.multiply(d[:, None], normal, out=tmp)
-                np.subtract(x, tmp, out=x)
-                vn = np.matmul(v, normal, out=self._s[:m])
-                approach = np.less(vn, 0, out=self._approach[:m])
-                np.logical_and(approach, hit, out=approach)
-                np.multiply(vn, self._bounce, out=vn)
-                np.multiply(v, self._keep_t, out=tmp)
-                np.add(tmp, vn[:, None] * normal, out=tmp)
-                np.copyto(v, tmp, where=approach[:, None])
+    def _drag(self, v: np.ndarray, m: int) -> None:
+        """v <- D(h/2) v with quadratic drag: v *= exp(-k1 h/2) / (1 + quad |v|)."""
+        s, s2 = self._s[:m], self._s2[:m]
+        np.matmul(np.square(v, out=self._tmp3[:m]), self._ones3, out=s)     # |v|^2
+        np.sqrt(s, out=s)
+        np.multiply(s, self._quad, out=s)
+        np.add(s, 1, out=s)
+        np.divide(self._half, s, out=s2)
+        for k in range(3):                # column-wise: see _respond_dense on broadcasts
+            np.multiply(v[:, k], s2, out=v[:, k])
+
+    def _respond(self, normal: np.ndarray, offset) -> None:
+        """Step 4 for one plane, given ``_xn`` = x.n and ``_hit`` = (x.n < p.n)."""
+        idx = np.flatnonzero(self._hit)
+        if idx.size == 0:
+            return
+        if idx.size > _DENSE_FRACTION * self.n:
+            self._respond_dense(normal, offset)
+            return
+        # Rows are gathered with np.take and scattered with put on a one-item-per-row
+        # (void) view: 3-5x faster than x[idx] / x[idx] = ... on (n, 3) arrays.
+        xi = np.take(self.position, idx, axis=0)
+        vi = np.take(self.velocity, idx, axis=0)
+        di = np.take(self._xn, idx) - offset
+        xi -= di[:, None] * normal
+        vn = vi @ normal
+        approaching = (vn < 0)[:, None]
+        vi = np.where(approaching, vi * self._keep_t + (self._bounce * vn)[:, None] * normal, vi)
+        self._rows_x.put(idx, xi.view(self._row_dtype).reshape(-1))
+        self._rows_v.put(idx, vi.view(self._row_dtype).reshape(-1))
+
+    def _respond_dense(self, normal: np.ndarray, offset) -> None:
+        """The plane response as masked arithmetic over all particles, one column at a time
+        (a strided column op runs numpy's inner loop over the rows; a (n, 1) x (3,)
+        broadcast runs it over 3 elements at a time and is several times slower). Per
+        element it is the expression of the fancy-indexing path: x - d n and
+        v keep + (bounce v.n) n, so the result does not depend on the path."""
+        x, v, hit = self.position, self.velocity, self._hit
+        d = np.subtract(self._xn, offset, out=self._xn)
+        np.minimum(d, 0, out=d)                                  # d where it penetrates, else 0
+        vn = np.matmul(v, normal, out=self._col2)
+        approach = np.less(vn, 0, out=self._approach)
+        np.logical_and(approach, hit, out=approach)
+        np.multiply(vn, self._bounce, out=vn)
+        np.multiply(vn, approach, out=vn)                        # bounce v.n where it bounces, else 0
+        col = self._col
+        for k in range(3):
+            nk = normal[k]
+            if nk != 0:
+                np.multiply(d, nk, out=col)
+                np.subtract(x[:, k], col, out=x[:, k])
+            if self._keep_t != 1:
+                np.copyto(col, v[:, k])
+                np.multiply(col, self._keep_t, out=col)
+                np.copyto(v[:, k], col, where=approach)
+            if nk != 0:
+                np.multiply(vn, nk, out=col)
+                np.add(v[:, k], col, out=v[:, k])
 
     # -- the traffic model -------------------------------------------------------
     def bytes_per_step(self) -> int:

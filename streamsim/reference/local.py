@@ -61,8 +61,8 @@ class LocalReference:
         if "HAS_LINEAR_DRAG" in d and "HAS_QUADRATIC_DRAG" in d:
             k1, k2 = P[d["P_LINEAR_DRAG"]], P[d["P_QUADRATIC_DRAG"]]
             s = norm3(v)
-            e = np.exp(-k1 * tau)
-            return (k1 * e / (k1 + k2 * s * (self.r(1) - e)))[:, None] * v
+            e, one_minus_e = np.exp(-k1 * tau), -np.expm1(-k1 * tau)
+            return (k1 * e / (k1 + k2 * s * one_minus_e))[:, None] * v
         if "HAS_LINEAR_DRAG" in d:
             return np.exp(-P[d["P_LINEAR_DRAG"]] * tau) * v
         return (self.r(1) / (self.r(1) + P[d["P_QUADRATIC_DRAG"]] * norm3(v) * tau))[:, None] * v

@@ -20,6 +20,7 @@ See docs/RENDERING.md.
 from __future__ import annotations
 
 import math
+import operator
 import time
 from pathlib import Path
 
@@ -105,7 +106,11 @@ class FrameRenderer:
                  planes=(), spheres=(), *, ctx=None, bounds=None,
                  background=(0.09, 0.10, 0.12), surface_normal_weight: float = 0.75,
                  colour_map: str = "viridis"):
-        if not (isinstance(width, int) and isinstance(height, int) and width > 0 and height > 0):
+        try:
+            width, height = operator.index(width), operator.index(height)
+        except TypeError:
+            width = height = 0
+        if not (width > 0 and height > 0):
             raise SceneError(f"render: width and height must be positive integers, "
                              f"got {width}x{height}")
         if not radius > 0:
@@ -163,6 +168,10 @@ class FrameRenderer:
                                         fragment_shader=shader_source("plane.frag")))
         self.p_sphere = keep(ctx.program(vertex_shader=shader_source("surface.vert"),
                                          fragment_shader=shader_source("sphere.frag")))
+        # Framebuffer 0 (there is no window): rebound after drawing and before release,
+        # so that a released framebuffer is never left bound (ModernGL rebinds the bound
+        # one when it makes the next framebuffer: GL_INVALID_OPERATION on a dead name).
+        self._default_fbo = ctx.detect_framebuffer(0)
         self.fbo = keep(ctx.framebuffer(
             color_attachments=[keep(ctx.renderbuffer((self.width, self.height), 4))],
             depth_attachment=keep(ctx.depth_renderbuffer((self.width, self.height)))))
@@ -255,9 +264,7 @@ class FrameRenderer:
                     lo, hi = min(lo, self.colour_range[0]), max(hi, self.colour_range[1])
                 self.colour_range = (lo, hi)
         lo, hi = self.colour_range or (0.0, 1.0)
-        if not hi > lo:
-            hi = lo + max(abs(lo), 1.0) * 1e-6 if lo == hi else lo + 1.0
-        return lo, hi
+        return (lo, hi) if hi > lo else (lo, lo + 1.0)   # one value so far: the low colour
 
     # --- drawing ----------------------------------------------------------------
     def matrices(self) -> tuple[np.ndarray, np.ndarray]:
@@ -265,15 +272,20 @@ class FrameRenderer:
         return self.camera.view(), self.camera.projection(self.width / self.height)
 
     def _set_common(self, prog, view, proj, light_view, spec_scale: float = 1.0) -> None:
-        prog["view"].write(view.T.astype("f4").tobytes())
-        prog["proj"].write(proj.T.astype("f4").tobytes()) if "proj" in prog else None
         lt = self.light
-        prog["light_dir_view"].value = tuple(light_view)
-        prog["light_colour"].value = tuple(float(x) for x in lt["colour"])
-        prog["ambient"].value = float(lt["ambient"])
-        prog["diffuse"].value = float(lt["diffuse"])
-        prog["specular"].value = float(lt["specular"]) * spec_scale
-        prog["shininess"].value = float(lt["shininess"])
+        values = {"view": view, "proj": proj, "light_dir_view": tuple(light_view),
+                  "light_colour": tuple(float(x) for x in lt["colour"]),
+                  "ambient": float(lt["ambient"]), "diffuse": float(lt["diffuse"]),
+                  "specular": float(lt["specular"]) * spec_scale,
+                  "shininess": float(lt["shininess"])}
+        for name, value in values.items():
+            uniform = prog.get(name, None)   # a uniform the compiler dropped is absent
+            if uniform is None:
+                continue
+            if isinstance(value, np.ndarray):   # GLSL matrices are column-major
+                uniform.write(value.T.astype("f4").tobytes())
+            else:
+                uniform.value = value
 
     def render(self, rgba: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray:
         """Draw one frame; (H, W, 3) uint8, rows top-down."""
@@ -303,6 +315,7 @@ class FrameRenderer:
 
         view, proj = self.matrices()
         light_view = view[:3, :3] @ self.light_direction()
+        previous = ctx.fbo
         self.fbo.use()
         ctx.viewport = (0, 0, self.width, self.height)
         self.fbo.clear(*self.background, 1.0, depth=1.0)
@@ -328,6 +341,7 @@ class FrameRenderer:
         t2 = time.perf_counter()
         data = self.fbo.read(components=3, alignment=1)
         img = np.frombuffer(data, np.uint8).reshape(self.height, self.width, 3)[::-1].copy()
+        (previous if previous not in (None, self.fbo) else self._default_fbo).use()
         t3 = time.perf_counter()
         tm = self.timings
         tm["upload_s"] += t1 - t0
@@ -379,6 +393,8 @@ class FrameRenderer:
 
     def release(self) -> None:
         """Free the GL objects, and the context if this renderer made it."""
+        if self.ctx is not None and self.ctx.fbo is self.fbo:
+            self._default_fbo.use()
         for obj in reversed(self._objects + [self.state_tex, self.normal_tex]):
             if obj is not None:
                 obj.release()

@@ -1,5 +1,5 @@
 // lighting.glsl: Blinn-Phong in eye space, shared by every fragment shader
-// (pasted in by renderer.py where a shader says #include "lighting.glsl").
+// (pasted in by renderer.shader_source where a shader includes it).
 // Colours from the colour map and the materials are sRGB; lighting is done
 // on linear values (gamma 2.2) and the result encoded back to sRGB.
 uniform vec3 light_dir_view;   // unit vector towards the (directional) light, eye space

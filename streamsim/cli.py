@@ -1,0 +1,198 @@
+"""The ``streamsim`` command line.
+
+Exit codes: 0 success, 2 bad input (scene, option, device, no EGL for
+rendering), 3 numerical failure (NaN/Inf), 1 anything else.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import StreamsimError
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _positive_int(text):
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _add_common(p):
+    p.add_argument("--backend", choices=("opencl", "numpy"), default="opencl",
+                   help="opencl (default) or the numpy reference")
+    p.add_argument("--precision", choices=("float32", "float64"), default=None,
+                   help="arithmetic precision (default: the scene's, float32)")
+    p.add_argument("--device", default=None,
+                   help="OpenCL device: 'P:D' indices or a name substring "
+                        "(default: PYOPENCL_CTX, else PoCL CPU); see `streamsim devices`")
+
+
+def cmd_run(args) -> int:
+    from .runner import RunOptions, run_scene
+    from .scene import resolve_scene
+    inject = None
+    if args.inject_nan:
+        step, _, index = args.inject_nan.partition(":")
+        inject = (int(step), int(index or 0))
+    opts = RunOptions(steps=args.steps, dt=args.dt, backend=args.backend, precision=args.precision,
+                      device=args.device, seed=args.seed, render=args.render, video=args.video,
+                      width=args.width, height=args.height, inject_nan=inject)
+    if args.resume:
+        out = Path(args.resume)
+    else:
+        if args.scene is None:
+            raise StreamsimError("run: give a SCENE or --resume DIR")
+        scene_path = resolve_scene(args.scene)
+        out = Path(args.out) if args.out else Path("out") / scene_path.stem
+    info = run_scene(None if args.resume else scene_path, out, opts, resume=bool(args.resume),
+                     quiet=args.quiet, log=_log)
+    if not args.quiet:
+        rate = info.get("steps_per_s")
+        _log(f"done: {info['steps_done']} steps of {info['particles']} particles in "
+             f"{info['wall_s']:.2f} s ({rate:.1f} steps/s) -> {out}" if rate else f"done -> {out}")
+    return 0
+
+
+def cmd_plan(args) -> int:
+    from .engine import Simulation
+    from .runner import RunOptions, apply_overrides
+    from .scene import load_scene, resolve_scene
+    scene = apply_overrides(load_scene(resolve_scene(args.scene)),
+                            RunOptions(precision=args.precision))
+    sim = Simulation(scene, backend=args.backend, precision=args.precision, device=args.device)
+    plan = sim.describe_plan()
+    if args.render:
+        plan["passes"].append({"pass": "render (ModernGL, headless EGL)", "every": (
+            scene.render.every if scene.render else 10)})
+    if args.json:
+        print(json.dumps(plan, indent=2, default=str))
+        return 0
+    print(f"{plan['scene']}: {plan['particles']} particles, {plan['precision']}, "
+          f"integrator {plan['integrator']}")
+    print("passes per step:")
+    for p in plan["passes"]:
+        defines = " ".join(f"-D{k}" + ("" if v is None else f"={v}") for k, v in
+                           p.get("defines", {}).items())
+        rw = (f"reads {','.join(p.get('reads', []) + p.get('reads_constant', []) + p.get('reads_scratch', [])) or '-'}"
+              f"; writes {','.join(p.get('writes', []) + p.get('writes_scratch', [])) or '-'}")
+        extra = f", {p['bytes_per_particle']} B/particle" if "bytes_per_particle" in p else ""
+        print(f"  {p['pass']}: {rw}{extra}")
+        if defines:
+            print(f"      {defines}")
+    print("buffers:")
+    for b in plan["buffers"]:
+        print(f"  {b['name']}: {b['components']} x {b['dtype']}, {b['role']}, "
+              f"{b['bytes'] / 2**20:.2f} MiB")
+    print(f"bytes moved per particle per step: {plan['bytes_per_particle_step']}")
+    for note in plan["notes"]:
+        print(f"note: {note}")
+    return 0
+
+
+def cmd_list(args) -> int:
+    import tomllib
+    from .paths import SCENE_DIR
+    folder = Path(args.folder) if args.folder else SCENE_DIR
+    for path in sorted(folder.glob("*.toml")):
+        try:
+            desc = tomllib.loads(path.read_text()).get("description", "")
+        except tomllib.TOMLDecodeError:
+            desc = "(unreadable TOML)"
+        print(f"{path.stem:12s} {desc}")
+    return 0
+
+
+def cmd_devices(args) -> int:
+    from .device import find_device, list_devices
+    devices = list_devices()
+    if not devices:
+        print("no OpenCL devices found")
+        return 1
+    default = find_device(None)[0]
+    for info, _ in devices:
+        mark = "*" if info == default else " "
+        print(f"{mark} {info.describe()}")
+    print("(* = default; select with --device P:D, a name substring, or PYOPENCL_CTX)")
+    return 0
+
+
+def cmd_scene_docs(args) -> int:
+    from .scenedocs import scene_docs
+    text = scene_docs()
+    if args.out:
+        from .outputs import atomic_write_text
+        atomic_write_text(args.out, text)
+    else:
+        print(text)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="streamsim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="run a scene as a batch job")
+    p.add_argument("scene", nargs="?", help="scene file, or the name of a bundled scene")
+    p.add_argument("--steps", type=_positive_int, help="steps to run (default: the scene's)")
+    p.add_argument("--dt", type=float, help="time step (default: the scene's)")
+    p.add_argument("--out", help="output folder (default: out/SCENE)")
+    p.add_argument("--seed", type=_positive_int, help="random seed (default: the scene's)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last snapshot")
+    p.add_argument("--render", action="store_true", help="write frames/frame_NNNNN.png")
+    p.add_argument("--video", metavar="FILE", help="also write a video (.mp4 or .gif)")
+    p.add_argument("--width", type=int, help="frame width in pixels")
+    p.add_argument("--height", type=int, help="frame height in pixels")
+    p.add_argument("--inject-nan", metavar="STEP[:INDEX]",
+                   help="testing aid: overwrite one particle's position with NaN after STEP")
+    _add_common(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("plan", help="show the passes, defines and buffers of one step")
+    p.add_argument("scene")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--render", action="store_true", help="include the render pass")
+    _add_common(p)
+    p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("list", help="list the bundled scenes")
+    p.add_argument("folder", nargs="?", help="another folder of scenes")
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("devices", help="list OpenCL devices")
+    p.set_defaults(func=cmd_devices)
+
+    p = sub.add_parser("scene-docs", help="print docs/SCENES.md, generated from the schema")
+    p.add_argument("--out", help="write it to this file")
+    p.set_defaults(func=cmd_scene_docs)
+
+    try:
+        from .bench.cli import add_bench_parser
+        add_bench_parser(sub)
+    except ImportError:
+        pass
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except StreamsimError as exc:
+        _log(f"streamsim: error: {exc}")
+        return exc.exit_code
+    except KeyboardInterrupt:
+        _log("streamsim: interrupted (files on disk are complete: every write is atomic)")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
