@@ -19,7 +19,7 @@ from streamsim.passes.base import StepUniforms
 from streamsim.reference import kinematic as kref
 from streamsim.reference.render import DEAD, pack_render as pack_reference
 from streamsim.render import colormap
-from streamsim.render.camera import Camera, auto_frame, look_at, perspective
+from streamsim.render.camera import auto_frame, look_at, perspective
 from streamsim.render.kinematic import ATTRIBUTES, Morph, Wave
 from streamsim.render.pack import PackRender
 from streamsim.state import AttributeSpec, DeviceState

@@ -138,6 +138,7 @@ class NumpyFountain:
         self._approach = np.empty(n, bool)
         self._col = np.empty(n, self.dtype)                  # whole-array scratch (dense path)
         self._col2 = np.empty(n, self.dtype)
+        self._s_full = np.empty(n, self.dtype)
 
         self.position = np.empty((n, 3), self.dtype)
         self.velocity = np.empty((n, 3), self.dtype)
@@ -235,9 +236,9 @@ class NumpyFountain:
 
     def _respond(self, normal: np.ndarray, offset) -> None:
         """Step 4 for one plane, given ``_xn`` = x.n and ``_hit`` = (x.n < p.n)."""
-        idx = np.flatnonzero(self._hit)
-        if idx.size == 0:
+        if not self._hit.any():
             return
+        idx = np.flatnonzero(self._hit)
         if idx.size > _DENSE_FRACTION * self.n:
             self._respond_dense(normal, offset)
             return
@@ -267,16 +268,18 @@ class NumpyFountain:
         np.logical_and(approach, hit, out=approach)
         np.multiply(vn, self._bounce, out=vn)
         np.multiply(vn, approach, out=vn)                        # bounce v.n where it bounces, else 0
-        col = self._col
+        col, scale = self._col, None
+        if self._keep_t != 1:
+            scale = self._s_full
+            scale.fill(1)
+            np.copyto(scale, self._keep_t, where=approach)       # keep where it bounces, else 1
         for k in range(3):
             nk = normal[k]
             if nk != 0:
                 np.multiply(d, nk, out=col)
                 np.subtract(x[:, k], col, out=x[:, k])
-            if self._keep_t != 1:
-                np.copyto(col, v[:, k])
-                np.multiply(col, self._keep_t, out=col)
-                np.copyto(v[:, k], col, where=approach)
+            if scale is not None:
+                np.multiply(v[:, k], scale, out=v[:, k])
             if nk != 0:
                 np.multiply(vn, nk, out=col)
                 np.add(v[:, k], col, out=v[:, k])

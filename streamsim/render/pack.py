@@ -80,7 +80,8 @@ class PackRender(Pass):
         self.reads_constant = tuple(constants)
         self.writes = ()
         self.defines = defines
-        self.writes_scratch = ("render_rgba", "render_normal") if self.has_normal else ("render_rgba",)
+        self.writes_scratch = (("render_rgba", "render_normal") if self.has_normal
+                               else ("render_rgba",))
 
     @classmethod
     def for_specs(cls, specs, colour_by: str = "speed") -> "PackRender":
@@ -93,8 +94,9 @@ class PackRender(Pass):
                 raise SceneError(f"render.colour_by: no real attribute {attr!r} "
                                  f"(have {', '.join(sorted(specs))})")
             if (comp is None) != (spec.components == 1):
-                raise SceneError(f"render.colour_by: {attr!r} has {spec.components} components; "
-                                 + ("name one, e.g. f'{attr}.z'" if comp is None else "drop the .x/.y/.z"))
+                hint = f"name one, e.g. '{attr}.z'" if comp is None else "drop the .x/.y/.z"
+                raise SceneError(f"render.colour_by: {attr!r} has {spec.components} "
+                                 f"component(s); {hint}")
         if attr == "speed" and "velocity" not in specs:
             raise SceneError("render.colour_by = 'speed' needs a velocity attribute")
         return cls(colour_by=colour_by,

@@ -71,7 +71,12 @@ def build_particles(config: SPHConfig, params: SPHParameters | None = None) -> S
 
     depth = np.zeros(len(pos))
     depth[: len(grid)] = height - grid[:, 1]
-    beside = wall[:, 0] < fluid[0] * dx          # under / next to the column
+    # Wall particles under or beside the fluid (within the walls' thickness of a
+    # side the fluid touches) carry the hydrostatic pressure of the fluid column.
+    beside = np.ones(len(wall), dtype=bool)
+    for k in [0] + ([2] if d == 3 else []):
+        reach = fluid[k] * dx + (layers * dx if fluid[k] == tank[k] else 0.0)
+        beside &= wall[:, k] < reach
     depth[len(grid):] = np.where(beside, np.maximum(height - wall[:, 1], 0.0), 0.0)
     rho = p.density_for_pressure(p.rho0 * g * depth)
     return SceneParticles(position=pos, density=rho, n_fluid=len(grid),
