@@ -1,7 +1,7 @@
 // common.h: the precision switch and small vector helpers shared by every pass.
 //
 // REAL is float or double (set by streamsim/build.py). Vector attributes are
-// packed (N,3) arrays of REAL, read with vload3 and written with vstore3.
+// packed (N,3) arrays of REAL, read with LOAD3 and written with STORE3.
 // FP contraction is off so that float results are what numpy computes with
 // the same operation order (no silent FMA), which the reference tests rely on.
 #ifndef STREAMSIM_COMMON_H
@@ -21,8 +21,12 @@ typedef float3 real3;
 typedef float4 real4;
 #endif
 
-#define LOAD3(buf, i) vload3((i), (buf))
-#define STORE3(v, buf, i) vstore3((v), (i), (buf))
+// Component-wise rather than vload3/vstore3: PoCL does not inline its vload3,
+// and the call stops its loop vectorizer (POCL_VECTORIZER_REMARKS=1 shows
+// "call instruction cannot be vectorized"); plain loads vectorize.
+#define LOAD3(buf, i) ((real3)((buf)[3 * (size_t)(i)], (buf)[3 * (size_t)(i) + 1], (buf)[3 * (size_t)(i) + 2]))
+#define STORE3(v, buf, i) do { real3 v_ = (v); size_t k_ = 3 * (size_t)(i); \
+    (buf)[k_] = v_.x; (buf)[k_ + 1] = v_.y; (buf)[k_ + 2] = v_.z; } while (0)
 
 #ifdef REAL_IS_DOUBLE
 #define R(x) (x)

@@ -35,19 +35,25 @@ inline real3 accel_position(real3 x, __constant real *P) {
 
 #if defined(HAS_LINEAR_DRAG) || defined(HAS_QUADRATIC_DRAG)
 #define HAS_DRAG
+#endif
+
+#if defined(HAS_DRAG) && defined(INTEGRATOR_SPLITTING)
 // Exact solution over time tau of dv/dt = -k1 v - k2 |v| v (direction fixed,
 // speed s obeys the Bernoulli equation s' = -k1 s - k2 s^2):
 //   s(tau) = k1 s e / (k1 + k2 s (1 - e)),  e = exp(-k1 tau), 1 - e = -expm1(-k1 tau)
 //   (expm1 keeps 1 - e accurate when k1 tau is small);
 // with k1 = 0 it is s / (1 + k2 s tau), with k2 = 0 it is s e.
-inline real3 drag_flow(real3 v, real tau, __constant real *P) {
+// With linear drag, e and 1 - e depend only on tau, so streamsim/params.py
+// precomputes them (in float64) for each kick of the integrator's table:
+// P[P_DRAG_DECAY + 2 s] = e, P[P_DRAG_DECAY + 2 s + 1] = 1 - e for tau = K[s] dt / 2.
+// That keeps exp() (a call PoCL does not vectorize) out of the per-particle loop.
+inline real3 drag_flow(real3 v, real tau, int stage, __constant real *P) {
 #if defined(HAS_LINEAR_DRAG) && defined(HAS_QUADRATIC_DRAG)
     real k1 = P[P_LINEAR_DRAG], k2 = P[P_QUADRATIC_DRAG];
-    real s = norm3(v);
-    real e = exp(-k1 * tau), one_minus_e = -expm1(-k1 * tau);
-    return (k1 * e / (k1 + k2 * s * one_minus_e)) * v;
+    real e = P[P_DRAG_DECAY + 2 * stage], one_minus_e = P[P_DRAG_DECAY + 2 * stage + 1];
+    return (k1 * e / (k1 + k2 * norm3(v) * one_minus_e)) * v;
 #elif defined(HAS_LINEAR_DRAG)
-    return exp(-P[P_LINEAR_DRAG] * tau) * v;
+    return P[P_DRAG_DECAY + 2 * stage] * v;
 #else
     return (R(1.0) / (R(1.0) + P[P_QUADRATIC_DRAG] * norm3(v) * tau)) * v;
 #endif

@@ -47,17 +47,24 @@ inline int grid_axis(const real x, const real origin, const real inv_cell, const
 // The key of cell (0, gy, gz): the start of one row of cells along x.
 #define GRID_ROW(gy, gz) ((uint)GRID_NX * ((uint)(gy) + (uint)GRID_NY * (uint)(gz)))
 
-// for each candidate neighbour j of a particle in cell c (an int3 from GRID_CELL):
-// the 27 cells (9 in 2D) around c, clipped to the grid, as 9 (3) contiguous runs
-// of sorted particles. Includes the particle itself; the caller tests the distance.
+// for each run [j0, j1) of sorted particles in the 27 cells (9 in 2D) around cell c
+// (an int3 from GRID_CELL), clipped to the grid: one run per (cy, cz) row, since
+// cells cx-1..cx+1 of a row are contiguous in (key, id) order. (The innermost
+// for runs its body once, to declare j0 and j1; `continue` in it ends the run.)
+#define GRID_FOR_EACH_RUN(c, j0, j1)                                                      \
+    for (int gz_ = max((c).z - 1, 0); gz_ <= min((c).z + 1, GRID_NZ - 1); ++gz_)          \
+        for (int gy_ = max((c).y - 1, 0); gy_ <= min((c).y + 1, GRID_NY - 1); ++gy_)      \
+            for (uint j0 = cell_start[GRID_ROW(gy_, gz_) + (uint)max((c).x - 1, 0)],       \
+                      j1 = cell_start[GRID_ROW(gy_, gz_) + (uint)min((c).x + 1, GRID_NX - 1) + 1u], \
+                      once_ = 1; once_; once_ = 0)
+
+// for each candidate neighbour j of a particle in cell c: every particle of the runs
+// above, the particle itself included (the caller tests the distance).
 //
 //     const int3 c = GRID_CELL(xi);
 //     GRID_FOR_EACH_CANDIDATE(c, j) { ... position[j] ... }
 #define GRID_FOR_EACH_CANDIDATE(c, j)                                                     \
-    for (int gz_ = max((c).z - 1, 0); gz_ <= min((c).z + 1, GRID_NZ - 1); ++gz_)          \
-        for (int gy_ = max((c).y - 1, 0); gy_ <= min((c).y + 1, GRID_NY - 1); ++gy_)      \
-            for (uint j = cell_start[GRID_ROW(gy_, gz_) + (uint)max((c).x - 1, 0)],       \
-                      j##_end_ = cell_start[GRID_ROW(gy_, gz_) + (uint)min((c).x + 1, GRID_NX - 1) + 1u]; \
-                 j < j##_end_; ++j)
+    GRID_FOR_EACH_RUN(c, j##_lo_, j##_hi_)                                                \
+        for (uint j = j##_lo_; j < j##_hi_; ++j)
 
 #endif

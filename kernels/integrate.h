@@ -25,22 +25,24 @@ inline void drift(real3 *x, real3 *c, real3 dx) {
 #endif
 }
 
-inline void kick(real3 x, real3 *v, real tau, __constant real *P) {
+#ifdef INTEGRATOR_SPLITTING
+inline void kick(real3 x, real3 *v, real tau, int stage, __constant real *P) {
 #ifdef HAS_DRAG
-    *v = drag_flow(*v, R(0.5) * tau, P);
+    *v = drag_flow(*v, R(0.5) * tau, stage, P);
 #endif
     *v = *v + tau * accel_position(x, P);
 #ifdef HAS_DRAG
-    *v = drag_flow(*v, R(0.5) * tau, P);
+    *v = drag_flow(*v, R(0.5) * tau, stage, P);
 #endif
 }
+#endif
 
 inline void integrate_particle(real3 *x, real3 *v, real3 *c, real dt, __constant real *P) {
 #if defined(INTEGRATOR_SPLITTING)
     const real K[N_STAGES] = KICK_COEFS;
     const real D[N_STAGES] = DRIFT_COEFS;
     for (int s = 0; s < N_STAGES; ++s) {
-        if (K[s] != R(0.0)) kick(*x, v, (real)K[s] * dt, P);
+        if (K[s] != R(0.0)) kick(*x, v, (real)K[s] * dt, s, P);
         if (D[s] != R(0.0)) drift(x, c, ((real)D[s] * dt) * *v);
     }
 #elif defined(INTEGRATOR_RK)

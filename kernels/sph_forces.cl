@@ -6,62 +6,128 @@
 //   dv_i/dt   = -sum_j m (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) grad_i W_ij + g   (eq. 3.3)
 //   Pi_ij     = -alpha c0 mu_ij / rhobar_ij  if v_ij . r_ij < 0, else 0
 //   mu_ij     = h v_ij . r_ij / (r_ij^2 + 0.01 h^2)                 (Monaghan 1992, eq. 4.1-4.2)
-// with p from the Tait EOS. Boundary particles (id >= n_fluid, dynamic boundary
-// particles, Crespo et al. 2007) only get drho/dt: they do not move.
+// with p/rho^2 from the Tait EOS (computed once per particle by sph_pack.cl).
+// Boundary particles (id >= n_fluid, dynamic boundary particles, Crespo et al.
+// 2007) use only drho/dt: they do not move, their acceleration is written as 0.
 // Also writes each particle's time-step limit (Monaghan & Kos 1999, eq. 16-17):
 //   min(CFL h / (c0 + max_j mu_ij),  CFORCE sqrt(h / |a_i|))
 // (mu over approaching pairs, where mu_ij is defined), reduced by sph_timestep.cl;
-// a non-finite acceleration gives limit 0, which the host reports.
-// A gather: reads state at src and writes three scratch buffers at index i only.
+// a non-finite acceleration or density rate gives limit 0, which the host reports.
+//
+// Vectorised over neighbours: each run of candidates (grid.h) is read LANES at a
+// time from the structure-of-arrays copy (sph_pack.cl), with lanes past the run
+// or beyond 2h masked to zero. The self pair has r_ij = 0 and adds
+// exactly zero. Lane sums are reduced in a fixed tree order at the end, so the
+// result does not depend on the work-group size. (On a CPU this is what makes
+// the gather run at SIMD width; PoCL does not vectorise the variable-length
+// neighbour loop across work-items.)
+// A gather: reads state at src (via the packed copy) and writes three scratch
+// buffers at index i only.
 #include "grid.h"
 #include "sph.h"
 
+#ifndef LANES
+#define LANES 8
+#endif
+#define CAT_(a, b) a##b
+#define CAT(a, b) CAT_(a, b)
+typedef CAT(REAL, LANES) realv;   // REAL is the -D macro (float|double); real is a typedef
+#ifdef REAL_IS_DOUBLE
+typedef CAT(long, LANES) maskv;
+#define MASKV(x) ((maskv)(long)(x))
+#else
+typedef CAT(int, LANES) maskv;
+#define MASKV(x) ((maskv)(int)(x))
+#endif
+// An under-aligned vector type: a plain dereference is an unaligned vector load.
+// (vloadN, select and fmax are out-of-line calls in PoCL's CPU kernel library;
+// a dereference and the vector ?: operator compile to single instructions.)
+typedef realv __attribute__((aligned(sizeof(real)))) realv_unaligned;
+#define VLOAD(p, j) (*(const __global realv_unaligned *)((p) + (j)))
+#if LANES == 4
+#define IOTA ((maskv)(0, 1, 2, 3))
+#define HSUM(v) (((v).s0 + (v).s1) + ((v).s2 + (v).s3))
+#define HMAX(v) fmax(fmax((v).s0, (v).s1), fmax((v).s2, (v).s3))
+#elif LANES == 8
+#define IOTA ((maskv)(0, 1, 2, 3, 4, 5, 6, 7))
+#define HSUM(v) ((((v).s0 + (v).s1) + ((v).s2 + (v).s3)) + (((v).s4 + (v).s5) + ((v).s6 + (v).s7)))
+#define HMAX(v) fmax(fmax(fmax((v).s0, (v).s1), fmax((v).s2, (v).s3)), \
+                     fmax(fmax((v).s4, (v).s5), fmax((v).s6, (v).s7)))
+#else
+#error "LANES must be 4 or 8"
+#endif
+
 __kernel void sph_forces(const uint n, const uint n_fluid, __constant real *P, GRID_ARGS,
-                         __global const real *restrict position, __global const real *restrict velocity,
-                         __global const real *restrict density, __global const uint *restrict id,
+                         const uint stride, __global const real *restrict soa,
+                         __global const real *restrict position, __global const uint *restrict id,
                          __global real *restrict accel, __global real *restrict drho_out,
                          __global real *restrict dt_limit) {
     const uint i = get_global_id(0);
     if (i >= n) return;
+    // Fields of the packed copy, in sph_pack.cl order.
+    const __global real *xs = soa, *ys = soa + stride;
+#if SPH_DIM == 3
+    const __global real *zs = soa + 2 * stride;
+    const __global real *vxs = soa + 3 * stride, *vys = soa + 4 * stride, *vzs = soa + 5 * stride;
+    const __global real *rhos = soa + 6 * stride, *pts = soa + 7 * stride;
+#else
+    const __global real *vxs = soa + 2 * stride, *vys = soa + 3 * stride;
+    const __global real *rhos = soa + 4 * stride, *pts = soa + 5 * stride;
+#endif
     const real3 pi3 = LOAD3(position, i);
-    const vec_t xi = LOADV(position, i), vi = LOADV(velocity, i);
-    const real rhoi = density[i];
-    const bool fluid = id[i] < n_fluid;
-    const real pterm_i = tait_pressure(rhoi, P) / (rhoi * rhoi);
-    const real one_half = (real)0.5;
-    vec_t a = (vec_t)(0);
-    real drho = 0, mu_max = 0;
+    const realv xi = xs[i], yi = ys[i], vxi = vxs[i], vyi = vys[i];
+#if SPH_DIM == 3
+    const realv zi = zs[i], vzi = vzs[i];
+    realv az = 0;
+#endif
+    const realv rhoi = rhos[i], pti = pts[i];
+    const realv support2 = SPH_SUPPORT2, inv_h = SPH_INV_H, gradf = SPH_GRADF, h = SPH_H;
+    const realv eta2 = SPH_ETA2, alpha_c0 = SPH_ALPHA * SPH_C0;
+    realv ax = 0, ay = 0, drho = 0, mu_max = 0;
     const int3 c = GRID_CELL(pi3);
-    GRID_FOR_EACH_CANDIDATE(c, j) {
-        const vec_t rij = xi - LOADV(position, j);
-        const real r2 = dot(rij, rij);
-        if (r2 >= SPH_SUPPORT2) continue;
-        const real f = wendland_gradf(sqrt(r2) * SPH_INV_H, P);
-        const real vr = dot(vi - LOADV(velocity, j), rij);
-        drho += f * vr;
-        if (fluid) {
-            const real rhoj = density[j];
-            real coef = pterm_i + tait_pressure(rhoj, P) / (rhoj * rhoj);
-            if (vr < 0) {
-                const real mu = SPH_H * vr / (r2 + SPH_ETA2);
-                coef -= SPH_ALPHA * SPH_C0 * mu / (one_half * (rhoi + rhoj));
-                mu_max = fmax(mu_max, -mu);
-            }
-            a -= (coef * f) * rij;
+    GRID_FOR_EACH_RUN(c, j0, j1) {
+        for (uint j = j0; j < j1; j += LANES) {
+            const maskv live = (MASKV(j) + IOTA) < MASKV(j1);
+            const realv dx = xi - VLOAD(xs, j), dy = yi - VLOAD(ys, j);
+            realv r2 = dx * dx + dy * dy;
+            realv vr = (vxi - VLOAD(vxs, j)) * dx + (vyi - VLOAD(vys, j)) * dy;
+#if SPH_DIM == 3
+            const realv dz = zi - VLOAD(zs, j);
+            r2 = r2 + dz * dz;
+            vr = vr + (vzi - VLOAD(vzs, j)) * dz;
+#endif
+            const maskv near = live & (r2 < support2);
+            const realv t = (realv)1 - (realv)0.5 * (sqrt(r2) * inv_h);
+            const realv f = near ? gradf * (t * t * t) : (realv)0;
+            drho += f * vr;
+            realv mu = (h * vr) / (r2 + eta2);
+            mu = (near & (vr < (realv)0)) ? mu : (realv)0;
+            mu_max = (-mu > mu_max) ? -mu : mu_max;
+            const realv coef = (pti + VLOAD(pts, j))
+                               - alpha_c0 * mu / ((realv)0.5 * (rhoi + VLOAD(rhos, j)));
+            const realv w = coef * f;
+            ax -= w * dx;
+            ay -= w * dy;
+#if SPH_DIM == 3
+            az -= w * dz;
+#endif
         }
     }
-    real limit = SPH_CFL * SPH_H / (SPH_C0 + mu_max);
-    if (fluid) {
-        a = SPH_MASS * a + GRAVITY;
+    real drho_i = SPH_MASS * HSUM(drho);
+    real limit = SPH_CFL * SPH_H / (SPH_C0 + HMAX(mu_max));
+    vec_t a = (vec_t)(0);
+    if (id[i] < n_fluid) {
+#if SPH_DIM == 3
+        a = SPH_MASS * (vec_t)(HSUM(ax), HSUM(ay), HSUM(az)) + GRAVITY;
+#else
+        a = SPH_MASS * (vec_t)(HSUM(ax), HSUM(ay)) + GRAVITY;
+#endif
         const real amag = length(a);
         if (amag > 0) limit = fmin(limit, SPH_CFORCE * sqrt(SPH_H / amag));
         if (!isfinite(amag)) limit = 0;
-    } else {
-        a = (vec_t)(0);
     }
-    drho = SPH_MASS * drho;
-    if (!isfinite(drho)) limit = 0;
+    if (!isfinite(drho_i)) limit = 0;
     STOREV(a, accel, i);
-    drho_out[i] = drho;
+    drho_out[i] = drho_i;
     dt_limit[i] = limit;
 }

@@ -1,34 +1,56 @@
-// sph_integrate: symplectic Euler for the fluid, density update for the walls.
+// sph_integrate: the Verlet scheme of Monaghan (1989) as used in DualSPHysics
+// (Crespo et al. 2015, Comput. Phys. Commun. 187, 204, eqs. 28-30).
 //
-// Fluid (id < n_fluid), with a and drho/dt from sph_forces.cl at time n:
-//   v' = v + dt a,   x' = x + dt v',   rho' = rho + dt drho/dt
-// (kick then drift: first order, symplectic for the conservative part).
-// Boundary particles keep x and v and take rho' = max(rho + dt drho/dt, rho0):
-// the clamp is the Hughes & Graham (2010) correction, so a wall never pulls fluid.
-// dt is read from a one-element buffer written by sph_timestep (no host round trip).
-// A stream pass: reads src and scratch, writes dst at index i only.
+// With a^n, D^n = drho/dt from sph_forces.cl at time n (one gather per step):
+//   x^{n+1}   = x^n + dt v^n + dt^2/2 a^n
+//   v^{n+1}   = v^{n-1} + (dt_prev + dt) a^n
+//   rho^{n+1} = rho^{n-1} + (dt_prev + dt) D^n
+// (dt_prev + dt spans t^{n-1}..t^{n+1}: 2 dt at a constant step). The
+// velocity/density pair is a centred leapfrog, neutrally stable under the CFL
+// condition. A one-evaluation symplectic Euler would update rho and v with each
+// other's old values, which is explicit Euler for the acoustic modes and
+// unstable. With euler != 0 (the first step, and every verlet_euler_every
+// steps, to re-couple the odd and even sequences) the step is forward Euler:
+//   v^{n+1} = v^n + dt a^n,   rho^{n+1} = rho^n + dt D^n   (x as above).
+// Boundary particles (id >= n_fluid) keep x and v; their density is clamped,
+// rho >= rho0 (Hughes & Graham 2010), so a wall never pulls fluid.
+// The current dt is read from the one-element buffer written by sph_timestep.
+// A stream pass: reads src and scratch, writes dst at index i only; the
+// *_prev outputs are the current values (the Verlet history, reordered by the grid).
 #include "sph.h"
 
 __kernel void sph_integrate(const uint n, const uint n_fluid, __constant real *P,
-                            __global const real *restrict dt_buf,
+                            __global const real *restrict dt_buf, const real dt_prev,
+                            const uint euler,
                             __global const real *restrict position, __global const real *restrict velocity,
                             __global const real *restrict density, __global const uint *restrict id,
+                            __global const real *restrict velocity_prev,
+                            __global const real *restrict density_prev,
                             __global const real *restrict accel, __global const real *restrict drho,
                             __global real *restrict position_dst, __global real *restrict velocity_dst,
-                            __global real *restrict density_dst) {
+                            __global real *restrict density_dst,
+                            __global real *restrict velocity_prev_dst,
+                            __global real *restrict density_prev_dst) {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real dt = dt_buf[0];
-    real3 x = LOAD3(position, i), v = LOAD3(velocity, i);
-    real rho = density[i];
+    const real span = euler ? dt : dt_prev + dt;
+    const real3 x = LOAD3(position, i), v = LOAD3(velocity, i);
+    const real rho = density[i];
+    const real3 v_old = euler ? v : LOAD3(velocity_prev, i);
+    const real rho_old = euler ? rho : density_prev[i];
+    real3 x_new = x, v_new = v;
+    real rho_new = rho_old + span * drho[i];
     if (id[i] < n_fluid) {
-        v = v + dt * LOAD3(accel, i);
-        x = x + dt * v;
-        rho = rho + dt * drho[i];
+        const real3 a = LOAD3(accel, i);
+        x_new = x + dt * v + ((real)0.5 * dt * dt) * a;
+        v_new = v_old + span * a;
     } else {
-        rho = fmax(rho + dt * drho[i], SPH_RHO0);
+        rho_new = fmax(rho_new, SPH_RHO0);
     }
-    STORE3(x, position_dst, i);
-    STORE3(v, velocity_dst, i);
-    density_dst[i] = rho;
+    STORE3(x_new, position_dst, i);
+    STORE3(v_new, velocity_dst, i);
+    density_dst[i] = rho_new;
+    STORE3(v, velocity_prev_dst, i);
+    density_prev_dst[i] = rho;
 }

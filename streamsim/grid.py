@@ -10,7 +10,8 @@
    order, so the result is sorted by (cell key, particle id): the order is a
    function of positions and ids only, bitwise the same for any history,
    work-group size or device;
-3. ``grid_ranges``   cell_start[c] = number of particles with key < c;
+3. ``grid_ranges``   cell_start[c] = number of particles with key < c (after a
+                     fill with n for the cells past the last key);
 4. ``reorder``       every ping-pong attribute gathered into sorted order
                      (dst[i] = src[perm[i]], then swap).
 
@@ -216,7 +217,9 @@ class NeighbourGrid:
         self.sorted_keys, self.permutation = keys[cur], vals[cur]
 
         ranges = self._pass("grid_ranges", gd)
-        self._run(ranges, [u32(n), self.sorted_keys, cell_start], n + 1)
+        cl.enqueue_fill_buffer(self.queue, cell_start, u32(n), 0, 4 * (self.ncells + 1))
+        if n:
+            self._run(ranges, [u32(n), self.sorted_keys, cell_start], n)
 
         for name in names:
             spec = state.specs[name]
@@ -226,6 +229,32 @@ class NeighbourGrid:
             self._run(re, [u32(n), self.permutation, pair.src, pair.dst], n)
             pair.swap()
         self.n = n
+
+    def neighbours(self, state, radius: float, max_neighbours: int = 64) -> list[np.ndarray]:
+        """Per particle (current, sorted order): the indices j != i within ``radius``
+        (< radius, compared in the state's precision), from the last ``update``.
+        For tests and diagnostics; raises if a list overflows ``max_neighbours``."""
+        if not 0 < radius <= self.cell_size:
+            raise SceneError(f"neighbour radius must be in (0, cell size {self.cell_size}], "
+                             f"got {radius!r}")
+        n = state.n
+        p = self._pass("grid_neighbours", {**self.defines(), "MAX_NEIGHBOURS": max_neighbours})
+        count = self._buffer("nb_count", 4 * n)
+        lists = self._buffer("nb_list", 4 * n * max_neighbours)
+        r2 = self.real(self.real(radius) * self.real(radius))
+        if n:
+            self._run(p, [np.uint32(n)] + self.arguments() + [r2, state.src("position"),
+                                                               count, lists], n)
+        c = np.empty(n, np.uint32)
+        flat = np.empty(n * max_neighbours, np.uint32)
+        if n:
+            cl.enqueue_copy(self.queue, c, count)
+            cl.enqueue_copy(self.queue, flat, lists)
+        if n and c.max() > max_neighbours:
+            raise SceneError(f"a particle has {int(c.max())} neighbours, more than "
+                             f"max_neighbours={max_neighbours}")
+        flat = flat.reshape(n, max_neighbours)
+        return [flat[i, : c[i]].copy() for i in range(n)]
 
     def download(self) -> dict[str, np.ndarray]:
         """The grid tables of the last update, as numpy arrays (tests, debugging)."""

@@ -55,7 +55,8 @@ class LocalPhysics:
         return bool(self.planes or self.spheres)
 
 
-def local_physics(scene: Scene) -> LocalPhysics:
+def local_physics(scene: Scene, integrator=None) -> LocalPhysics:
+    """``integrator`` (when given) lets linear drag precompute its decay per kick."""
     lp = LocalPhysics()
     forces = scene.forces
     g = sum((np.asarray(f.g) for f in forces if isinstance(f, Gravity)), np.zeros(3))
@@ -66,6 +67,10 @@ def local_physics(scene: Scene) -> LocalPhysics:
     if k1 > 0:
         lp.defines["HAS_LINEAR_DRAG"] = None
         lp.block("LINEAR_DRAG", [k1])
+    if k1 > 0 and integrator is not None and integrator.family == "splitting":
+        # exact linear-drag decay over half of each kick: e = exp(-k1 K[s] dt / 2)
+        taus = [0.5 * k * scene.time.dt for k in integrator.kicks]
+        lp.block("DRAG_DECAY", [x for tau in taus for x in (math.exp(-k1 * tau), -math.expm1(-k1 * tau))])
     k2 = sum(f.k for f in forces if isinstance(f, QuadraticDrag))
     if k2 > 0:
         lp.defines["HAS_QUADRATIC_DRAG"] = None

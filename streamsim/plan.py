@@ -76,8 +76,8 @@ def local_attributes(scene: Scene) -> list[AttributeSpec]:
 
 def local_plan(scene: Scene, precision: str) -> Plan:
     """Independent particles: emit -> integrate (local forces) -> collide."""
-    lp = local_physics(scene)
     integrator = get_integrator(scene.integrator)
+    lp = local_physics(scene, integrator)
     defines = dict(lp.defines, **integrator.defines())
     if scene.compensated:
         defines["COMPENSATED"] = None
@@ -96,6 +96,7 @@ PLAN_BUILDERS: list[Callable[[Scene, str], Plan | None]] = []
 
 
 def build_plan(scene: Scene, precision: str | None = None) -> Plan:
+    from .render import kinematic_plan  # noqa: F401  (registers the [kinematic] builder)
     precision = precision or scene.precision
     for builder in PLAN_BUILDERS:
         plan = builder(scene, precision)

@@ -4,14 +4,31 @@
 so it has to be what a competent numpy user would write, not a strawman:
 every operation is a ufunc with ``out=`` into preallocated arrays, nothing
 allocates per step except the index list of particles that hit a plane, and
-there is no Python loop over particles. The one Python loop is over *chunks*
-of ``chunk`` particles (16 Ki by default): each chunk runs the whole step
-while its position and velocity rows and the scratch rows are in the L1/L2
-cache, which on this machine is about twice as fast as whole-array passes,
-where every temporary would be a round trip to L3/DRAM (cache blocking, the
-same reason numexpr evaluates in blocks). numpy's elementwise loops are
-single-threaded; thread settings (OPENBLAS_NUM_THREADS...) only matter for
-the per-chunk plane distance, a (chunk, 3) @ (3,) BLAS gemv.
+there is no Python loop over particles. The Python loop in ``step`` is over
+*chunks* of ``chunk`` particles (16 Ki by default): kick, drift and the first
+plane's test run on a chunk while its rows and the scratch rows are in the
+L1/L2 cache, about twice as fast on this machine as whole-array passes, where
+every temporary is a round trip to L3/DRAM (cache blocking, the reason
+numexpr evaluates in blocks). numpy's elementwise loops are single-threaded,
+and nothing here calls BLAS, so thread settings do not matter.
+
+Costs measured on the 2-core benchmark machine, which set the choices below:
+a (m, 1) x (3,) broadcast or a (3,) row broadcast runs numpy's inner loop over
+3 elements and is 5-10x slower than a contiguous op, so per-row factors are
+applied one strided column at a time and g h is added as a (chunk, 3) block;
+``np.take``/``put`` on a one-item-per-row view gather and scatter rows 3-5x
+faster than ``x[idx]``; BLAS ``matmul`` for x.n rounds differently with the
+row count (FMA or not), so dot products are written as elementwise ufuncs and
+results are bit-identical for any chunk size and either response path.
+
+Two regimes are slow in numpy, and the benchmark scene should say which it
+is in: (1) a resting layer on a plane is hit every step, and the response is
+gather/scatter (about 100 ns per hit row) or, above ``_DENSE_FRACTION`` of
+the particles, masked arithmetic on strided columns; (2) with friction, the
+tangential velocity of a resting particle shrinks by (1 - f) per step and
+becomes a float32 subnormal after log(1.2e-38)/log(1 - f) contact steps (840
+at f = 0.1): subnormal arithmetic is ~100x slower on x86, in numpy and in
+PoCL (whose float config reports DENORM) alike.
 
 One step, for every particle (semantics of the engine's default integrator,
 ``symplectic_euler`` in streamsim/integrators.py, with drag applied by its
@@ -35,10 +52,9 @@ exact flow, half before and half after the kick):
    the normal velocity is reversed and scaled by the restitution e, the
    tangential one scaled by (1 - friction f):
        v <- (1 - f) (v - (v.n) n) - e (v.n) n = (1 - f) v - (1 - f + e)(v.n) n.
-   Chunks with few hits update the hit rows by fancy indexing; chunks with
-   many (a resting layer on the ground) use masked whole-chunk arithmetic;
-   both evaluate the same expression per element, so the result does not
-   depend on which path (or chunk size) ran.
+   Few hits: the hit rows are gathered, updated and scattered back; many
+   (a resting layer): masked arithmetic over all rows. Both evaluate the same
+   expression per element, so the result does not depend on the path.
 """
 from __future__ import annotations
 
@@ -48,11 +64,13 @@ import numpy as np
 
 __all__ = ["FountainEmitter", "NumpyFountain"]
 
-# Fraction of a chunk above which the plane response switches from fancy
-# indexing on the hit rows to masked arithmetic over the whole chunk: fancy
-# indexing costs roughly ten contiguous passes per hit row, so the crossover is
-# near one hit in ten (measured on the 2-core benchmark machine).
-_DENSE_FRACTION = 0.1
+# Fraction of the particles above which a plane's response switches from
+# gather/update/scatter of the hit rows to masked arithmetic over all rows:
+# the masked path costs about ten strided whole-array passes whatever the hit
+# count, gather/scatter about 100 ns per hit; they cross near half (measured
+# with 2^20 particles on the 2-core benchmark machine, resting layers of 2%
+# to 100%).
+_DENSE_FRACTION = 0.4
 
 
 def _phi1(z: float) -> float:
@@ -109,8 +127,10 @@ class NumpyFountain:
             raise ValueError("plane_point and plane_normal must both be (3,) or (P, 3)")
         normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
         self.plane_normals = normals.astype(self.dtype)
-        # d = x.n - p.n < 0 is tested as x.n < p.n (equivalent in IEEE arithmetic).
-        self.plane_offsets = [real(np.dot(p, nn)) for p, nn in zip(points, normals)]
+        # Per plane: normal, offset p.n (d = x.n - p.n < 0 is tested as x.n < p.n, the
+        # same in IEEE arithmetic) and the nonzero components (k, n_k) of the normal.
+        self._planes = [(nn, real(np.dot(p, nn64)), [(k, nn[k]) for k in range(3) if nn[k] != 0])
+                        for p, nn64, nn in zip(points, normals, self.plane_normals)]
 
         h = self.dt
         self.g = np.asarray(g, dtype=np.float64)
@@ -125,7 +145,6 @@ class NumpyFountain:
         # numpy's inner loop over 3 elements at a time and is ~10x slower).
         self._shift_rows = np.tile(shift.astype(self.dtype), (self.chunk, 1))
         self._h = real(h)
-        self._ones3 = np.ones(3, self.dtype)
         self._keep_t = real(1.0 - self.friction)
         self._bounce = real(-(1.0 - self.friction + self.restitution))
 
@@ -135,10 +154,9 @@ class NumpyFountain:
         self._s2 = np.empty(c, self.dtype)
         self._xn = np.empty(n, self.dtype)                   # x.n for the plane being tested
         self._hit = np.empty(n, bool)
-        self._approach = np.empty(n, bool)
-        self._col = np.empty(n, self.dtype)                  # whole-array scratch (dense path)
-        self._col2 = np.empty(n, self.dtype)
-        self._s_full = np.empty(n, self.dtype)
+        self._col = np.empty(n, self.dtype)
+        self._full = (np.empty(n, self.dtype), self._col, np.empty(n, self.dtype),
+                      np.empty(n, bool))                     # dense-path scratch
 
         self.position = np.empty((n, 3), self.dtype)
         self.velocity = np.empty((n, 3), self.dtype)
@@ -192,7 +210,7 @@ class NumpyFountain:
     # -- the step ----------------------------------------------------------------
     def step(self, steps: int = 1) -> None:
         x, v, xn, hit = self.position, self.velocity, self._xn, self._hit
-        normal0, offset0 = self.plane_normals[0], self.plane_offsets[0]
+        (_, offset0, terms0), rest = self._planes[0], self._planes[1:]
         for _ in range(steps):
             if self.emitter is not None:                                      # step 1
                 np.add(self.age, self._h, out=self.age)
@@ -203,14 +221,27 @@ class NumpyFountain:
                 hi = min(lo + self.chunk, self.n)
                 self._kick_drift(x[lo:hi], v[lo:hi], hi - lo)
                 # The first plane's test while the chunk is in cache: x.n < p.n <=> d < 0.
-                np.matmul(x[lo:hi], normal0, out=xn[lo:hi])
+                self._dot(x[lo:hi], terms0, xn[lo:hi], self._s[:hi - lo])
                 np.less(xn[lo:hi], offset0, out=hit[lo:hi])
-            self._respond(normal0, offset0)
-            for normal, offset in zip(self.plane_normals[1:], self.plane_offsets[1:]):
-                np.matmul(x, normal, out=xn)
+            self._respond(self._planes[0])
+            for plane in rest:
+                _, offset, terms = plane
+                self._dot(x, terms, xn, self._col)
                 np.less(xn, offset, out=hit)
-                self._respond(normal, offset)
+                self._respond(plane)
             self.steps_taken += 1
+
+    @staticmethod
+    def _dot(rows: np.ndarray, terms, out: np.ndarray, scratch: np.ndarray) -> np.ndarray:
+        """rows . n over the nonzero components of n, left to right, as elementwise
+        ufuncs: a BLAS matmul would be faster but rounds differently (FMA or not)
+        depending on the row count, so results would depend on chunk size."""
+        k, nk = terms[0]
+        np.multiply(rows[:, k], nk, out=out)
+        for k, nk in terms[1:]:
+            np.multiply(rows[:, k], nk, out=scratch)
+            np.add(out, scratch, out=out)
+        return out
 
     def _kick_drift(self, x: np.ndarray, v: np.ndarray, m: int) -> None:
         if self.k_quadratic == 0.0:                                           # step 2
@@ -226,61 +257,73 @@ class NumpyFountain:
     def _drag(self, v: np.ndarray, m: int) -> None:
         """v <- D(h/2) v with quadratic drag: v *= exp(-k1 h/2) / (1 + quad |v|)."""
         s, s2 = self._s[:m], self._s2[:m]
-        np.matmul(np.square(v, out=self._tmp3[:m]), self._ones3, out=s)     # |v|^2
+        np.multiply(v[:, 0], v[:, 0], out=s)                                  # |v|^2
+        for k in (1, 2):
+            np.multiply(v[:, k], v[:, k], out=s2)
+            np.add(s, s2, out=s)
         np.sqrt(s, out=s)
         np.multiply(s, self._quad, out=s)
         np.add(s, 1, out=s)
         np.divide(self._half, s, out=s2)
-        for k in range(3):                # column-wise: see _respond_dense on broadcasts
+        for k in range(3):                  # column-wise: see _bounce_rows on broadcasts
             np.multiply(v[:, k], s2, out=v[:, k])
 
-    def _respond(self, normal: np.ndarray, offset) -> None:
+    def _respond(self, plane) -> None:
         """Step 4 for one plane, given ``_xn`` = x.n and ``_hit`` = (x.n < p.n)."""
         if not self._hit.any():
             return
+        _, offset, terms = plane
         idx = np.flatnonzero(self._hit)
         if idx.size > _DENSE_FRACTION * self.n:
-            self._respond_dense(normal, offset)
+            # Many hits (a resting layer): masked arithmetic over all rows.
+            d = np.subtract(self._xn, offset, out=self._xn)
+            self._bounce_rows(self.position, self.velocity, d, terms, self._hit, self._full)
             return
-        # Rows are gathered with np.take and scattered with put on a one-item-per-row
-        # (void) view: 3-5x faster than x[idx] / x[idx] = ... on (n, 3) arrays.
+        # Few hits: gather the hit rows, update them, scatter them back. Rows are
+        # gathered with np.take and scattered with put on a one-item-per-row (void)
+        # view, 3-5x faster than x[idx] and x[idx] = ... on (n, 3) arrays.
         xi = np.take(self.position, idx, axis=0)
         vi = np.take(self.velocity, idx, axis=0)
-        di = np.take(self._xn, idx) - offset
-        xi -= di[:, None] * normal
-        vn = vi @ normal
-        approaching = (vn < 0)[:, None]
-        vi = np.where(approaching, vi * self._keep_t + (self._bounce * vn)[:, None] * normal, vi)
+        d = np.take(self._xn, idx)
+        np.subtract(d, offset, out=d)
+        m = idx.size
+        scratch = (np.empty(m, self.dtype), np.empty(m, self.dtype), np.empty(m, self.dtype),
+                   np.empty(m, bool))
+        self._bounce_rows(xi, vi, d, terms, None, scratch)
         self._rows_x.put(idx, xi.view(self._row_dtype).reshape(-1))
         self._rows_v.put(idx, vi.view(self._row_dtype).reshape(-1))
 
-    def _respond_dense(self, normal: np.ndarray, offset) -> None:
-        """The plane response as masked arithmetic over all particles, one column at a time
-        (a strided column op runs numpy's inner loop over the rows; a (n, 1) x (3,)
-        broadcast runs it over 3 elements at a time and is several times slower). Per
-        element it is the expression of the fancy-indexing path: x - d n and
-        v keep + (bounce v.n) n, so the result does not depend on the path."""
-        x, v, hit = self.position, self.velocity, self._hit
-        d = np.subtract(self._xn, offset, out=self._xn)
-        np.minimum(d, 0, out=d)                                  # d where it penetrates, else 0
-        vn = np.matmul(v, normal, out=self._col2)
-        approach = np.less(vn, 0, out=self._approach)
-        np.logical_and(approach, hit, out=approach)
+    def _bounce_rows(self, x, v, d, terms, hit, scratch) -> None:
+        """The plane response on rows x, v (views of the state or gathered copies) with
+        signed distances d; ``hit`` masks the rows that penetrate (None: all do). One
+        column at a time: a strided column op runs numpy's inner loop over the rows,
+        while a (m, 1) x (3,) broadcast runs it over 3 elements and is several times
+        slower. Both paths of ``_respond`` run this same expression per element,
+        x - d n and v s + (bounce v.n [approaching]) n with s = keep where it bounces,
+        else 1, so the result does not depend on which ran."""
+        vn, col, scale, approach = scratch
+        if hit is not None:
+            np.minimum(d, 0, out=d)                              # 0 where it does not penetrate
+        self._dot(v, terms, vn, col)
+        np.less(vn, 0, out=approach)
+        if hit is not None:
+            np.logical_and(approach, hit, out=approach)
         np.multiply(vn, self._bounce, out=vn)
-        np.multiply(vn, approach, out=vn)                        # bounce v.n where it bounces, else 0
-        col, scale = self._col, None
+        np.multiply(vn, approach, out=vn)                        # 0 where it does not bounce
         if self._keep_t != 1:
-            scale = self._s_full
             scale.fill(1)
-            np.copyto(scale, self._keep_t, where=approach)       # keep where it bounces, else 1
+            np.copyto(scale, self._keep_t, where=approach)
+        else:
+            scale = None
+        normal = dict(terms)
         for k in range(3):
-            nk = normal[k]
-            if nk != 0:
+            nk = normal.get(k)
+            if nk is not None:
                 np.multiply(d, nk, out=col)
                 np.subtract(x[:, k], col, out=x[:, k])
             if scale is not None:
                 np.multiply(v[:, k], scale, out=v[:, k])
-            if nk != 0:
+            if nk is not None:
                 np.multiply(vn, nk, out=col)
                 np.add(v[:, k], col, out=v[:, k])
 

@@ -56,15 +56,14 @@ class LocalReference:
             a += (P[o + 6] / (dot3(r_perp, r_perp) + P[o + 7]))[:, None] * c
         return a
 
-    def drag_flow(self, v, tau):
+    def drag_flow(self, v, tau, stage):
         P, d = self.P, self.d
-        if "HAS_LINEAR_DRAG" in d and "HAS_QUADRATIC_DRAG" in d:
-            k1, k2 = P[d["P_LINEAR_DRAG"]], P[d["P_QUADRATIC_DRAG"]]
-            s = norm3(v)
-            e, one_minus_e = np.exp(-k1 * tau), -np.expm1(-k1 * tau)
-            return (k1 * e / (k1 + k2 * s * one_minus_e))[:, None] * v
         if "HAS_LINEAR_DRAG" in d:
-            return np.exp(-P[d["P_LINEAR_DRAG"]] * tau) * v
+            e, one_minus_e = P[d["P_DRAG_DECAY"] + 2 * stage], P[d["P_DRAG_DECAY"] + 2 * stage + 1]
+            if "HAS_QUADRATIC_DRAG" not in d:
+                return e * v
+            k1, k2 = P[d["P_LINEAR_DRAG"]], P[d["P_QUADRATIC_DRAG"]]
+            return (k1 * e / (k1 + k2 * norm3(v) * one_minus_e))[:, None] * v
         return (self.r(1) / (self.r(1) + P[d["P_QUADRATIC_DRAG"]] * norm3(v) * tau))[:, None] * v
 
     def accel_full(self, x, v):
@@ -84,22 +83,22 @@ class LocalReference:
             return t, (t - x) - y
         return x + dx, c
 
-    def kick(self, x, v, tau):
+    def kick(self, x, v, tau, stage):
         half = self.r(0.5) * tau
         if self.has_drag:
-            v = self.drag_flow(v, half)
+            v = self.drag_flow(v, half, stage)
         v = v + tau * self.accel_position(x)
         if self.has_drag:
-            v = self.drag_flow(v, half)
+            v = self.drag_flow(v, half, stage)
         return v
 
     def integrate(self, x, v, c, dt):
         dt = self.r(dt)
         it = self.integrator
         if it.family == "splitting":
-            for K, D in zip(it.kicks, it.drifts):
+            for stage, (K, D) in enumerate(zip(it.kicks, it.drifts)):
                 if K != 0:
-                    v = self.kick(x, v, self.r(K) * dt)
+                    v = self.kick(x, v, self.r(K) * dt, stage)
                 if D != 0:
                     x, c = self.drift(x, c, (self.r(D) * dt) * v)
             return x, v, c

@@ -74,7 +74,7 @@ def _rows(kind: str, xt: np.ndarray, m: np.ndarray, eps2: float, i0: int, i1: in
 
 
 def _blocked(kind: str, position, mass, eps: float, block_i: int, block_j: int,
-             threads: int | None) -> tuple[np.ndarray, np.ndarray]:
+             threads: int | None, rows: tuple[int, int] | None) -> tuple[np.ndarray, np.ndarray]:
     x = np.asarray(position, dtype=np.float64)
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"position must have shape (n, 3), got {x.shape}")
@@ -82,47 +82,55 @@ def _blocked(kind: str, position, mass, eps: float, block_i: int, block_j: int,
     m = _masses(mass, n)
     xt = np.ascontiguousarray(x.T)                           # (3, n): rows for broadcasting
     eps2 = float(eps) ** 2
-    starts = list(range(0, n, block_i))
+    r0, r1 = (0, n) if rows is None else (max(0, rows[0]), min(n, rows[1]))
+    starts = list(range(r0, r1, block_i))
     threads = threads or min(os.cpu_count() or 1, 8)
 
-    def rows(i0):
-        return _rows(kind, xt, m, eps2, i0, min(n, i0 + block_i), block_j)
+    def row_block(i0):
+        return _rows(kind, xt, m, eps2, i0, min(r1, i0 + block_i), block_j)
 
     if threads > 1 and len(starts) > 1:
         with ThreadPoolExecutor(threads) as pool:
-            parts = list(pool.map(rows, starts))
+            parts = list(pool.map(row_block, starts))
     else:
-        parts = [rows(i0) for i0 in starts]
+        parts = [row_block(i0) for i0 in starts]
     out = np.concatenate(parts) if parts else np.zeros((0, 3) if kind == "a" else 0)
-    return out, m
+    return out, m[r0:r1]
 
 
-def accelerations(position, G: float, eps: float, mass, *, block_i: int = BLOCK_I,
-                  block_j: int = BLOCK_J, threads: int | None = None) -> np.ndarray:
-    """Equation (1) for every body: (n, 3) float64. ``mass`` is a scalar or (n,)."""
-    a, _ = _blocked("a", position, mass, eps, block_i, block_j, threads)
+def accelerations(position, G: float, eps: float, mass, *, rows: tuple[int, int] | None = None,
+                  block_i: int = BLOCK_I, block_j: int = BLOCK_J,
+                  threads: int | None = None) -> np.ndarray:
+    """Equation (1): (n, 3) float64, or only bodies rows[0]:rows[1] (against all bodies).
+    ``mass`` is a scalar or (n,); ``threads`` defaults to the CPU count (at most 8)."""
+    a, _ = _blocked("a", position, mass, eps, block_i, block_j, threads, rows)
     return float(G) * a
 
 
-def potential(position, G: float, eps: float, mass, *, block_i: int = BLOCK_I,
-              block_j: int = BLOCK_J, threads: int | None = None) -> np.ndarray:
-    """Equation (2) for every body: (n,) float64; total potential energy = 0.5 * sum."""
-    s, m = _blocked("phi", position, mass, eps, block_i, block_j, threads)
+def potential(position, G: float, eps: float, mass, *, rows: tuple[int, int] | None = None,
+              block_i: int = BLOCK_I, block_j: int = BLOCK_J,
+              threads: int | None = None) -> np.ndarray:
+    """Equation (2): (n,) float64 (or rows[0]:rows[1]); total potential energy = 0.5 * sum."""
+    s, m = _blocked("phi", position, mass, eps, block_i, block_j, threads, rows)
     return -float(G) * m * s
 
 
 def diagnostics(position, velocity, G: float, eps: float, mass) -> dict:
-    """Energies, momenta and centre of mass in float64 (the twin of nbody_diagnostics)."""
+    """The twin of streamsim.nbody.nbody_diagnostics, in float64, with the same keys."""
     x = np.asarray(position, dtype=np.float64)
     v = np.asarray(velocity, dtype=np.float64)
     m = _masses(mass, x.shape[0])
     kinetic = 0.5 * float(np.sum(m * np.einsum("ij,ij->i", v, v)))
     pot = 0.5 * float(np.sum(potential(x, G, eps, m)))
     p = (m[:, None] * v).sum(axis=0)
-    lz = (m[:, None] * np.cross(x, v)).sum(axis=0)
+    L = (m[:, None] * np.cross(x, v)).sum(axis=0)
     com = (m[:, None] * x).sum(axis=0) / m.sum()
-    return {"kinetic": kinetic, "potential": pot, "total": kinetic + pot,
-            "momentum": p, "angular_momentum": lz, "centre_of_mass": com}
+    row = {"kinetic_energy": kinetic, "potential_energy": pot, "total_energy": kinetic + pot}
+    for k, axis in enumerate("xyz"):
+        row[f"momentum_{axis}"] = float(p[k])
+        row[f"angular_momentum_{axis}"] = float(L[k])
+        row[f"centre_of_mass_{axis}"] = float(com[k])
+    return row
 
 
 def plummer(n: int, seed: int = 0, scale: float = 1.0, G: float = 1.0, total_mass: float = 1.0):

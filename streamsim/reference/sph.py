@@ -21,9 +21,15 @@ from ..sph.config import SPHParameters, tait_power
 
 
 class SPHReference:
-    """State in id order (fluid first): position/velocity (n,3), density (n,)."""
+    """State in id order (fluid first): position/velocity (n,3), density (n,).
 
-    def __init__(self, params: SPHParameters, position, velocity, density, n_fluid: int):
+    ``skin`` (in units of h) pads the Verlet neighbour list; ``euler_every`` as
+    SPHConfig.verlet_euler_every.
+    """
+
+    def __init__(self, params: SPHParameters, position, velocity, density, n_fluid: int,
+                 euler_every: int = 40, skin: float = 0.25, velocity_prev=None,
+                 density_prev=None, steps: int = 0, dt: float = 0.0, time: float = 0.0):
         self.p = params
         self.d = params.dim
         self.position = np.array(position, dtype=np.float64).reshape(-1, 3)
@@ -32,16 +38,41 @@ class SPHReference:
         self.n = len(self.density)
         self.n_fluid = int(n_fluid)
         self.fluid = np.arange(self.n) < self.n_fluid
-        self.time = 0.0
-        self.dt = 0.0
+        self.velocity_prev = (self.velocity.copy() if velocity_prev is None else
+                              np.array(velocity_prev, dtype=np.float64).reshape(-1, 3))
+        self.density_prev = (self.density.copy() if density_prev is None else
+                             np.array(density_prev, dtype=np.float64).reshape(-1))
+        self.euler_every = int(euler_every)
+        self.skin = skin * params.h
+        self._list = None
+        self._list_x = None
+        self.rebuilds = 0
+        self.steps = int(steps)
+        self.time = float(time)
+        self.dt = float(dt)     # the previous step's dt (the Verlet span needs it)
 
     # --- neighbours ----------------------------------------------------------------
-    def pairs(self) -> np.ndarray:
-        """(P, 2) pairs i < j closer than the support 2h."""
+    def pairs(self, radius: float | None = None) -> np.ndarray:
+        """(P, 2) pairs i < j closer than ``radius`` (default: the support 2h)."""
         x = self.position[:, : self.d]
         tree = cKDTree(x, leafsize=16, balanced_tree=False, compact_nodes=False)
-        ij = tree.query_pairs(self.p.support, output_type="ndarray")
-        return ij
+        return tree.query_pairs(self.p.support if radius is None else radius,
+                                output_type="ndarray")
+
+    def _pair_list(self):
+        """A Verlet list: pairs within 2h + skin, rebuilt when some particle has moved
+        more than skin/2 since the last build, so it always holds every pair within 2h
+        (pairs beyond 2h get t = 0 below and contribute nothing)."""
+        x = self.position[:, : self.d]
+        if self._list is not None:
+            moved = np.max(np.sum((x - self._list_x) ** 2, axis=1))
+            if moved <= (0.5 * self.skin) ** 2:
+                return self._list
+        ij = self.pairs(self.p.support + self.skin)
+        self._list = (np.ascontiguousarray(ij[:, 0]), np.ascontiguousarray(ij[:, 1]))
+        self._list_x = x.copy()
+        self.rebuilds += 1
+        return self._list
 
     def summation_density(self, shepard: bool = False) -> np.ndarray:
         """sum_j m W_ij (self included); with shepard, sum_j W_ij / sum_j W_ij/rho_j for
@@ -65,34 +96,40 @@ class SPHReference:
 
     # --- the scheme ------------------------------------------------------------------
     def rates(self):
-        """(acceleration (n,3), drho/dt (n,), dt) at the current state."""
+        """(acceleration (n,3), drho/dt (n,), dt) at the current state.
+
+        Per-component 1-D arrays and np.take: fancy-indexing (n, 2) rows is several
+        times slower. Every pair is visited once; its terms go to both particles.
+        """
         p, n, d = self.p, self.n, self.d
-        x = self.position[:, :d]
-        v = self.velocity[:, :d]
+        i, j = self._pair_list()
+        take = np.take
         rho = self.density
-        ij = self.pairs()
-        i, j = ij[:, 0], ij[:, 1]
-        rij = x[i] - x[j]
-        r2 = np.einsum("ij,ij->i", rij, rij)
-        keep = r2 < p.support**2
-        if not keep.all():
-            i, j, rij, r2 = i[keep], j[keep], rij[keep], r2[keep]
-        t = 1.0 - (0.5 / p.h) * np.sqrt(r2)
-        f = p.gradf * (t * t * t)                          # grad_i W_ij = f r_ij
-        vr = np.einsum("ij,ij->i", v[i] - v[j], rij)
-        fvr = f * vr                                       # symmetric in (i, j)
+        comps = range(d)
+        xs = [np.ascontiguousarray(self.position[:, k]) for k in comps]
+        vs = [np.ascontiguousarray(self.velocity[:, k]) for k in comps]
+        rij = [take(xs[k], i) - take(xs[k], j) for k in comps]
+        r2 = rij[0] * rij[0]
+        for k in range(1, d):
+            r2 += rij[k] * rij[k]
+        t = np.maximum(1.0 - (0.5 / p.h) * np.sqrt(r2), 0.0)   # 0 beyond the support
+        f = p.gradf * (t * t * t)                              # grad_i W_ij = f r_ij
+        vr = (take(vs[0], i) - take(vs[0], j)) * rij[0]
+        for k in range(1, d):
+            vr += (take(vs[k], i) - take(vs[k], j)) * rij[k]
+        fvr = f * vr                                           # symmetric in (i, j)
         drho = p.mass * (np.bincount(i, fvr, n) + np.bincount(j, fvr, n))
 
         pterm = p.B * (tait_power(rho / p.rho0, p.gamma) - 1.0) / (rho * rho)
-        coef = pterm[i] + pterm[j]
-        approach = vr < 0
-        mu = np.zeros_like(vr)
-        mu[approach] = p.h * vr[approach] / (r2[approach] + p.eta2)
-        coef -= p.alpha * p.c0 * mu / (0.5 * (rho[i] + rho[j]))
+        coef = take(pterm, i) + take(pterm, j)
+        mu = (p.h * vr) / (r2 + p.eta2)
+        mu = np.minimum(mu, 0.0)                    # defined for approaching pairs only
+        mu[f == 0.0] = 0.0                          # and only within the support
+        coef -= (p.alpha * p.c0) * mu / (0.5 * (take(rho, i) + take(rho, j)))
         w = coef * f
         acc = np.zeros((n, 3))
-        for k in range(d):
-            wk = w * rij[:, k]
+        for k in comps:
+            wk = w * rij[k]
             acc[:, k] = p.mass * (np.bincount(j, wk, n) - np.bincount(i, wk, n))
         acc[:, :d] += np.asarray(p.gravity[:d])
         acc[~self.fluid] = 0.0
@@ -105,14 +142,24 @@ class SPHReference:
         return acc, drho, dt
 
     def step(self, nsteps: int = 1) -> float:
+        """Verlet, forward Euler on the first step and every ``euler_every`` steps
+        (kernels/sph_integrate.cl)."""
         for _ in range(nsteps):
             acc, drho, dt = self.rates()
+            euler = self.steps % self.euler_every == 0
+            span = dt if euler else self.dt + dt
+            v_old = self.velocity if euler else self.velocity_prev
+            rho_old = self.density if euler else self.density_prev
             f = self.fluid
-            self.velocity[f] += dt * acc[f]
-            self.position[f] += dt * self.velocity[f]
-            rho = self.density + dt * drho
-            rho[~f] = np.maximum(rho[~f], self.p.rho0)
-            self.density = rho
+            x_new = self.position.copy()
+            x_new[f] = self.position[f] + dt * self.velocity[f] + (0.5 * dt * dt) * acc[f]
+            v_new = self.velocity.copy()
+            v_new[f] = v_old[f] + span * acc[f]
+            rho_new = rho_old + span * drho
+            rho_new[~f] = np.maximum(rho_new[~f], self.p.rho0)
+            self.velocity_prev, self.density_prev = self.velocity, self.density
+            self.position, self.velocity, self.density = x_new, v_new, rho_new
             self.dt = dt
             self.time += dt
+            self.steps += 1
         return self.dt

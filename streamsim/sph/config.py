@@ -61,6 +61,8 @@ class SPHConfig:
     output_interval: float = meta(0.0025, doc="interval of diagnostics / surge-front samples",
                                   unit="s", check=gt(0.0))
     dt_max: float = meta(0.0, doc="upper bound on dt; 0 = none", unit="s", check=ge(0.0))
+    verlet_euler_every: int = meta(40, doc="a forward-Euler step every N steps couples the "
+                                   "two Verlet sequences (Crespo et al. 2015)", check=ge(1))
     shepard_every: int = meta(0, doc="Shepard density re-initialisation every N steps; 0 = "
                               "never", check=ge(0))
     grid_headroom: float = meta(1.0, doc="grid height above the tank walls, in tank heights "

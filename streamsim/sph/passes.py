@@ -3,9 +3,10 @@
 Per step (SPHSimulation.step), after the neighbour grid has sorted the state:
 
   sph_density    (every shepard_every steps) Shepard density re-initialisation, gather
+  sph_pack       structure-of-arrays copy + p/rho^2, stream -> scratch
   sph_forces     continuity + pressure + viscosity + gravity, gather -> scratch
   sph_timestep   min of the per-particle dt limits, twice (n -> partials -> 1)
-  sph_integrate  symplectic Euler, stream
+  sph_integrate  Verlet (every verlet_euler_every steps: Euler), stream
 
 Each needs the parameter table (a constant buffer) and, for gathers, the grid.
 """
@@ -45,20 +46,51 @@ class SPHDensity(SPHPass):
                    state.dst("density")])
 
 
+LANES = 8  # neighbours per vector in sph_forces.cl
+
+
+def soa_layout(n: int, dim: int) -> tuple[int, int]:
+    """(stride, fields) of the packed copy written by sph_pack.cl."""
+    return n + (-n) % LANES + LANES, 2 * dim + 2
+
+
+@dataclass
+class SPHPack(SPHPass):
+    """Structure-of-arrays copy of position, velocity, density and p/rho^2."""
+    name: str = "sph_pack"
+    reads: tuple = ("position", "velocity", "density")
+    writes_scratch: tuple = ("sph_soa",)
+    dim: int = 2
+
+    def work_items(self, state) -> int:
+        return soa_layout(state.n, self.dim)[0]
+
+    def arguments(self, state, uniforms: StepUniforms) -> list:
+        stride, nf = soa_layout(state.n, self.dim)
+        real = np.dtype(self.real).itemsize
+        return [u32(state.n), u32(stride), self.table, state.src("position"),
+                state.src("velocity"), state.src("density"),
+                state.scratch_buffer("sph_soa", real * stride * nf)]
+
+
 @dataclass
 class SPHForces(SPHPass):
     """Rates at time n: acceleration, drho/dt, and each particle's dt limit."""
     name: str = "sph_forces"
-    reads: tuple = ("position", "velocity", "density", "id")
+    reads: tuple = ("position", "id")
+    reads_scratch: tuple = ("sph_soa",)
     writes_scratch: tuple = ("accel", "drho", "dt_limit")
     gather: bool = True
+    dim: int = 2
 
     def arguments(self, state, uniforms: StepUniforms) -> list:
         real = np.dtype(self.real).itemsize
         n = state.n
+        stride, nf = soa_layout(n, self.dim)
         return ([u32(n), u32(self.n_fluid), self.table] + self.grid_args()
-                + [state.src("position"), state.src("velocity"), state.src("density"),
-                   state.src("id"), state.scratch_buffer("accel", 3 * real * n),
+                + [u32(stride), state.scratch_buffer("sph_soa", real * stride * nf),
+                   state.src("position"), state.src("id"),
+                   state.scratch_buffer("accel", 3 * real * n),
                    state.scratch_buffer("drho", real * n),
                    state.scratch_buffer("dt_limit", real * n)])
 
@@ -91,16 +123,19 @@ class SPHTimestep(SPHPass):
 
 @dataclass
 class SPHIntegrate(SPHPass):
-    """Symplectic Euler with dt from the one-element scratch buffer ``dt``."""
+    """Verlet (or, with ``euler``, forward Euler) step with dt from scratch ``dt``."""
     name: str = "sph_integrate"
-    reads: tuple = ("position", "velocity", "density", "id")
-    writes: tuple = ("position", "velocity", "density")
+    reads: tuple = ("position", "velocity", "density", "id", "velocity_prev", "density_prev")
+    writes: tuple = ("position", "velocity", "density", "velocity_prev", "density_prev")
     reads_scratch: tuple = ("dt", "accel", "drho")
+    dt_prev: float = 0.0
+    euler: bool = True
 
     def arguments(self, state, uniforms: StepUniforms) -> list:
         real = np.dtype(self.real).itemsize
         n = state.n
-        return ([u32(n), u32(self.n_fluid), self.table, state.scratch_buffer("dt", real)]
-                + [state.src(a) for a in ("position", "velocity", "density", "id")]
+        return ([u32(n), u32(self.n_fluid), self.table, state.scratch_buffer("dt", real),
+                 self.real(self.dt_prev), u32(1 if self.euler else 0)]
+                + [state.src(a) for a in self.reads]
                 + [state.scratch_buffer("accel", 3 * real * n), state.scratch_buffer("drho", real * n)]
-                + [state.dst(a) for a in ("position", "velocity", "density")])
+                + [state.dst(a) for a in self.writes])

@@ -3,9 +3,11 @@
 One step (docs/SPH.md):
   1. NeighbourGrid.update: sort position, velocity, density, id by (cell, id)
   2. every ``shepard_every`` steps: Shepard density re-initialisation (gather)
-  3. sph_forces: a, drho/dt and dt limits at time n (gather)
+  3. sph_pack (structure-of-arrays copy, p/rho^2), then sph_forces: a, drho/dt and
+     dt limits at time n (gather)
   4. sph_timestep x2: dt = min(limits, viscous limit, dt_max), on the device
-  5. sph_integrate: symplectic Euler with that dt (stream); swap the pairs
+  5. sph_integrate: Verlet with that dt (forward Euler on the first step and every
+     ``verlet_euler_every`` steps), a stream pass; swap the pairs
   6. read dt back (4 bytes), advance the clock; dt == 0 means a NaN/Inf appeared.
 
 ``state()`` returns numpy arrays in particle-id order (fluid first), whatever
@@ -24,11 +26,12 @@ from ..grid import NeighbourGrid
 from ..passes.base import StepUniforms
 from ..state import AttributeSpec, DeviceState
 from .config import SPHConfig, SPHParameters
-from .passes import SPHDensity, SPHForces, SPHIntegrate, SPHTimestep
+from .passes import SPHDensity, SPHForces, SPHIntegrate, SPHPack, SPHTimestep
 from .setup import SceneParticles, build_particles, grid_box
 
 SPECS = [AttributeSpec("position", 3), AttributeSpec("velocity", 3),
-         AttributeSpec("density", 1), AttributeSpec("id", 1, kind="uint32")]
+         AttributeSpec("density", 1), AttributeSpec("id", 1, kind="uint32"),
+         AttributeSpec("velocity_prev", 3), AttributeSpec("density_prev", 1)]
 
 
 class SPHSimulation:
@@ -56,6 +59,8 @@ class SPHSimulation:
         self.state_.upload("velocity", np.zeros((n, 3)))
         self.state_.upload("density", self.scene.density)
         self.state_.upload("id", np.arange(n, dtype=np.uint32))
+        self.state_.upload("velocity_prev", np.zeros((n, 3)))
+        self.state_.upload("density_prev", self.scene.density)
         lo, hi = grid_box(config, self.scene)
         self.grid = NeighbourGrid.for_box(ctx, queue, lo, hi, self.params.support,
                                           dim=config.dim, precision=precision,
@@ -65,14 +70,16 @@ class SPHSimulation:
                                hostbuf=self.params.table(self.real))
         common = dict(table=self.table, n_fluid=self.n_fluid, grid=self.grid)
         defines = {**self.params.defines(), **self.grid.defines()}
-        self.forces = SPHForces(defines=defines, **common)
+        self.pack = SPHPack(defines=self.params.defines(), dim=config.dim, **common)
+        self.forces = SPHForces(defines=defines, dim=config.dim, **common)
         self.shepard = SPHDensity(defines={**defines, "SHEPARD": True}, **common)
         self.reduce = [SPHTimestep(defines={}, cap=self.params.dt_cap, stage=s, **common)
                        for s in (0, 1)]
         self.integrate = SPHIntegrate(defines=self.params.defines(), **common)
-        for p in (self.forces, self.shepard, *self.reduce, self.integrate):
+        for p in (self.pack, self.forces, self.shepard, *self.reduce, self.integrate):
             p.build(ctx, precision)
         self._dt_host = np.zeros(1, dtype=self.real)
+        self._summation = {}
         self.time = 0.0
         self.steps = 0
         self.dt = 0.0
@@ -96,9 +103,12 @@ class SPHSimulation:
             if every and self.steps and self.steps % every == 0:
                 self._enqueue(self.shepard, u)
                 st.swap(self.shepard.writes)
+            self._enqueue(self.pack, u)
             self._enqueue(self.forces, u)
             for r in self.reduce:
                 self._enqueue(r, u)
+            self.integrate.euler = self.steps % self.config.verlet_euler_every == 0
+            self.integrate.dt_prev = self.dt
             self._enqueue(self.integrate, u)
             st.swap(self.integrate.writes)
             cl.enqueue_copy(q, self._dt_host, st.scratch["dt"])   # blocking: waits for the step
@@ -134,11 +144,30 @@ class SPHSimulation:
         return np.array(times), np.array(fronts)
 
     # --- reading back ---------------------------------------------------------------
+    def summation_density(self, shepard: bool = False) -> np.ndarray:
+        """sum_j m W_ij for every particle (id order), from the current positions;
+        with ``shepard`` the Shepard-normalised value for fluid particles. Leaves the
+        state unchanged (the pass writes the density pair's dst, which is not swapped)."""
+        if shepard not in self._summation:
+            p = SPHDensity(defines={**self.params.defines(), **self.grid.defines(),
+                                    "SHEPARD": shepard}, table=self.table,
+                           n_fluid=self.n_fluid, grid=self.grid)
+            p.build(self.device.context, self.precision)
+            self._summation[shepard] = p
+        st = self.state_
+        self.grid.update(st)
+        self._enqueue(self._summation[shepard], StepUniforms(self.dt, self.time, self.steps))
+        out = np.empty(self.n, dtype=self.real)
+        cl.enqueue_copy(self.device.queue, out, st.dst("density"))
+        return out[np.argsort(st.download("id"), kind="stable")]
+
     def state(self) -> dict[str, np.ndarray]:
-        """position (n,3), velocity (n,3), density, pressure (n,), fluid (n, bool), in id order."""
+        """position, velocity, velocity_prev (n,3), density, density_prev, pressure (n,),
+        fluid (n, bool), in id order (fluid first)."""
         raw = self.state_.download_all()
         order = np.argsort(raw["id"], kind="stable")
-        out = {k: raw[k][order] for k in ("position", "velocity", "density")}
+        out = {k: raw[k][order] for k in ("position", "velocity", "density", "velocity_prev",
+                                           "density_prev")}
         out["pressure"] = self.params.pressure(out["density"])
         out["fluid"] = np.arange(self.n) < self.n_fluid
         return out

@@ -1,0 +1,190 @@
+"""Benchmark: the N-body gather (kernels/nbody_accelerate.cl) against blocked numpy.
+
+    /tmp/venv/bin/python bench/nbody.py [--sizes 4096 16384 65536] [--repeats 5] [--out DIR]
+
+One problem per N: a Plummer sphere (seed 0), equal masses 1/N, G = 1,
+eps = 0.01. Each round times, interleaved, OpenCL float32, OpenCL float32
+with Kahan summation, OpenCL float64 and the blocked numpy float64 reference
+(streamsim/reference/nbody.py) once each, so that a noisy neighbour slows all
+of them alike. One warm-up call of each (compilation, first touch) is not
+timed; every OpenCL time ends with queue.finish(). Reported: medians and
+min-max spread of pair interactions per second (N^2 per evaluation, self pairs
+included, as they are computed) and GFLOP/s at the usual 20 flops per
+interaction, the ratio to numpy, and the norm-relative error of each
+accelerations array against OpenCL float64 (itself checked against numpy).
+
+numpy at large N: when N^2 exceeds --numpy-pairs it computes only the first
+rows (bodies 0..k-1 against all N) and its rate is that of those k*N pairs;
+the table marks such rows "(k rows)". The rate per pair does not depend on k
+once k is a few blocks, so this is an extrapolation of the rate, not of the
+answer. float64 is compared with numpy on the same rows.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyopencl as cl
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from streamsim.device import get_device  # noqa: E402
+from streamsim.nbody import NBodyAccelerate  # noqa: E402
+from streamsim.passes.base import StepUniforms  # noqa: E402
+from streamsim.reference import nbody as ref  # noqa: E402
+from streamsim.state import AttributeSpec, DeviceState  # noqa: E402
+
+FLOPS_PER_PAIR = 20
+G, EPS = 1.0, 0.01
+UNIFORMS = StepUniforms(0.0, 0.0, 0)
+
+
+class OpenCLCase:
+    def __init__(self, device, x, precision, compensated=False, local_size=None):
+        self.label = f"OpenCL {precision}" + (" Kahan" if compensated else "")
+        self.precision, self.queue = precision, device.queue
+        n = len(x)
+        self.state = DeviceState(device.context, device.queue, n,
+                                 [AttributeSpec("position", 3)], precision)
+        self.state.upload("position", x)
+        self.p = NBodyAccelerate(G=G, eps=EPS, mass=1.0 / n, compensated=compensated)
+        self.p.build(device.context, precision)
+        self.local_size = local_size
+        self.pairs = n * n
+
+    def run(self) -> float:
+        t0 = time.perf_counter()
+        self.p.enqueue(self.queue, self.state, UNIFORMS, self.local_size)
+        self.queue.finish()
+        return time.perf_counter() - t0
+
+    def result(self) -> np.ndarray:
+        out = np.empty((self.state.n, 3), dtype=self.p.real)
+        cl.enqueue_copy(self.queue, out, self.state.scratch["acceleration"])
+        return out.astype(np.float64)
+
+
+class NumpyCase:
+    def __init__(self, x, max_pairs):
+        n = len(x)
+        self.x = x
+        self.rows = n if n * n <= max_pairs else max(ref.BLOCK_I, max_pairs // n)
+        self.label = "numpy float64" + ("" if self.rows == n else f" ({self.rows} rows)")
+        self.pairs = self.rows * n
+        self.out = None
+
+    def run(self) -> float:
+        n = len(self.x)
+        t0 = time.perf_counter()
+        self.out = ref.accelerations(self.x, G, EPS, 1.0 / n, rows=(0, self.rows))
+        return time.perf_counter() - t0
+
+    def result(self) -> np.ndarray:
+        return self.out
+
+
+def rel(a, b) -> float:
+    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
+
+def bench_size(device, n, repeats, max_pairs, local_size, log):
+    x, _ = ref.plummer(n, seed=0)
+    x32 = x.astype(np.float32)
+    cases = [OpenCLCase(device, x32, "float32", local_size=local_size),
+             OpenCLCase(device, x32, "float32", compensated=True, local_size=local_size),
+             OpenCLCase(device, x32.astype(np.float64), "float64", local_size=local_size),
+             NumpyCase(x32.astype(np.float64), max_pairs)]
+    for c in cases:                                  # warm-up: build, first touch
+        c.run()
+    times = {c.label: [] for c in cases}
+    for r in range(repeats):
+        for c in cases:
+            times[c.label].append(c.run())
+        log(f"  N={n} round {r + 1}/{repeats}: "
+            + ", ".join(f"{c.label} {times[c.label][-1] * 1e3:.0f} ms" for c in cases))
+    a64 = cases[2].result()
+    np_rows = cases[3].rows
+    rows = []
+    numpy_rate = None
+    for c in cases:
+        ts = times[c.label]
+        rates = [c.pairs / t / 1e9 for t in ts]
+        med = c.pairs / statistics.median(ts) / 1e9
+        if isinstance(c, NumpyCase):
+            numpy_rate = med
+            err = rel(c.result(), a64[:np_rows])     # numpy vs OpenCL float64 on its rows
+        elif c.precision == "float64":
+            err = rel(a64[:np_rows], cases[3].result())
+        else:
+            err = rel(c.result(), a64)
+        rows.append({"n": n, "impl": c.label, "pairs": c.pairs, "times_s": ts,
+                     "median_gpairs": med, "min_gpairs": min(rates), "max_gpairs": max(rates),
+                     "gflops": med * FLOPS_PER_PAIR, "rel_err": err})
+    for row in rows:
+        row["vs_numpy"] = row["median_gpairs"] / numpy_rate
+    return rows
+
+
+def table(rows) -> str:
+    head = ("| N | implementation | G interactions/s (median) | min-max | GFLOP/s | vs numpy "
+            "| rel. error |\n|---:|---|---:|---:|---:|---:|---|\n")
+    lines = []
+    for r in rows:
+        what = ("vs OpenCL float64" if not r["impl"].startswith(("numpy", "OpenCL float64"))
+                else "float64 vs numpy")
+        lines.append(f"| {r['n']} | {r['impl']} | {r['median_gpairs']:.3f} | "
+                     f"{r['min_gpairs']:.2f}-{r['max_gpairs']:.2f} | {r['gflops']:.1f} | "
+                     f"{r['vs_numpy']:.1f}x | {r['rel_err']:.1e} ({what}) |")
+    return head + "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[4096, 16384, 65536])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--numpy-pairs", type=float, default=16384.0 ** 2,
+                    help="numpy times at most this many pairs per call (first rows only)")
+    ap.add_argument("--local-size", type=int, default=None,
+                    help="work-group size (default: the pass's own, streamsim.nbody.LOCAL_SIZE)")
+    ap.add_argument("--device", default=None, help="OpenCL device spec (default PoCL CPU)")
+    ap.add_argument("--out", type=Path, default=None, help="folder for nbody.json")
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    if args.repeats < 1:
+        ap.error("--repeats must be >= 1")
+
+    def log(msg):
+        if not args.quiet:
+            print(msg, file=sys.stderr, flush=True)
+
+    device = get_device(args.device)
+    info = {"device": device.info.describe(), "opencl": device.cl_device.version,
+            "driver": device.cl_device.driver_version, "cpu": platform.processor(),
+            "cpu_count": os.cpu_count(), "numpy": np.__version__, "G": G, "eps": EPS,
+            "repeats": args.repeats, "flops_per_pair": FLOPS_PER_PAIR}
+    log(f"device: {info['device']}")
+    rows = []
+    for n in args.sizes:
+        rows += bench_size(device, n, args.repeats, int(args.numpy_pairs), args.local_size, log)
+    print(f"N-body all-pairs accelerations, {device.info.name}; Plummer sphere, eps = {EPS}, "
+          f"{args.repeats} interleaved rounds after one warm-up, medians.\n")
+    print(table(rows))
+    partial = [r for r in rows if "rows)" in r["impl"]]
+    if partial:
+        print("\nnumpy rows marked (k rows) time bodies 0..k-1 against all N: the rate per "
+              "interaction is measured on those k*N pairs and stands for the whole N^2.")
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "nbody.json").write_text(json.dumps({"info": info, "rows": rows}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
