@@ -14,7 +14,7 @@
 #define STREAMSIM_INTEGRATE_H
 #include "forces.h"
 
-inline void drift(real3 *x, real3 *c, real3 dx) {
+inline void drift_position(real3 *x, real3 *c, real3 dx) {
 #ifdef COMPENSATED
     real3 y = dx - *c;          // Kahan: y = increment minus the lost low part
     real3 t = *x + y;
@@ -26,7 +26,7 @@ inline void drift(real3 *x, real3 *c, real3 dx) {
 }
 
 #ifdef INTEGRATOR_SPLITTING
-inline void kick(real3 x, real3 *v, real tau, int stage, __constant real *P) {
+inline void kick_velocity(real3 x, real3 *v, real tau, int stage, __constant real *P) {
 #ifdef HAS_DRAG
     *v = drag_flow(*v, R(0.5) * tau, stage, P);
 #endif
@@ -42,8 +42,8 @@ inline void integrate_particle(real3 *x, real3 *v, real3 *c, real dt, __constant
     const real K[N_STAGES] = KICK_COEFS;
     const real D[N_STAGES] = DRIFT_COEFS;
     for (int s = 0; s < N_STAGES; ++s) {
-        if (K[s] != R(0.0)) kick(*x, v, (real)K[s] * dt, s, P);
-        if (D[s] != R(0.0)) drift(x, c, ((real)D[s] * dt) * *v);
+        if (K[s] != R(0.0)) kick_velocity(*x, v, (real)K[s] * dt, s, P);
+        if (D[s] != R(0.0)) drift_position(x, c, ((real)D[s] * dt) * *v);
     }
 #elif defined(INTEGRATOR_RK)
     const real C[N_STAGES] = RK_NODES;
@@ -60,7 +60,7 @@ inline void integrate_particle(real3 *x, real3 *v, real3 *c, real dt, __constant
             vs = v0 + ((real)C[s + 1] * dt) * as;
         }
     }
-    drift(x, c, dt * sx);
+    drift_position(x, c, dt * sx);
     *v = v0 + dt * sv;
 #else
 #error "no integrator selected"

@@ -8,7 +8,8 @@
 // work-item loop: a plain scalar loop runs scalar (about 0.4-0.7 G pairs/s here).
 //
 // Defines (all optional):
-//   TILE           bodies per local-memory tile, a multiple of VW (default 512)
+//   TILE           bodies per local-memory tile, a multiple of VW (default 16 KiB
+//                  of tile: 1024 float, 512 double; 256 with VW = 1)
 //   VW             lanes per vector: 1, 2, 4, 8 or 16 (default: 64 bytes' worth)
 //   UNSOFTENED     eps == 0: pairs at distance 0 (i == j, coincident bodies) add 0
 //   FAST_MATH      r^-1 and r^-3 from a hardware estimate only (see below)
@@ -56,7 +57,13 @@ typedef NBODY_CAT(int, VW) ivec;
 #endif
 
 #ifndef TILE
+#if VW == 1
+#define TILE 256
+#elif defined(REAL_IS_DOUBLE)
 #define TILE 512
+#else
+#define TILE 1024
+#endif
 #endif
 #if TILE % VW != 0 || TILE < VW
 #error "TILE must be a positive multiple of VW"

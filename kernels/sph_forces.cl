@@ -6,7 +6,11 @@
 //   dv_i/dt   = -sum_j m (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) grad_i W_ij + g   (eq. 3.3)
 //   Pi_ij     = -alpha c0 mu_ij / rhobar_ij  if v_ij . r_ij < 0, else 0
 //   mu_ij     = h v_ij . r_ij / (r_ij^2 + 0.01 h^2)                 (Monaghan 1992, eq. 4.1-4.2)
-// with p/rho^2 from the Tait EOS (computed once per particle by sph_pack.cl).
+// with p/rho^2 from the Tait EOS and 1/sqrt(rho) computed once per particle by
+// sph_pack.cl. rhobar_ij is the geometric mean sqrt(rho_i rho_j): it factorises,
+// 1/rhobar = rho_i^-1/2 rho_j^-1/2, which saves a division per pair, and differs
+// from the arithmetic mean by (rho_i - rho_j)^2 / (8 rho^2): < 1e-4 relative at the
+// few-percent density variations of WCSPH (c0 = 10 max|v|).
 // Boundary particles (id >= n_fluid, dynamic boundary particles, Crespo et al.
 // 2007) use only drho/dt: they do not move, their acceleration is written as 0.
 // Also writes each particle's time-step limit (Monaghan & Kos 1999, eq. 16-17):
@@ -47,12 +51,12 @@ typedef realv __attribute__((aligned(sizeof(real)))) realv_unaligned;
 #if LANES == 4
 #define IOTA ((maskv)(0, 1, 2, 3))
 #define HSUM(v) (((v).s0 + (v).s1) + ((v).s2 + (v).s3))
-#define HMAX(v) fmax(fmax((v).s0, (v).s1), fmax((v).s2, (v).s3))
+#define HMIN(v) fmin(fmin((v).s0, (v).s1), fmin((v).s2, (v).s3))
 #elif LANES == 8
 #define IOTA ((maskv)(0, 1, 2, 3, 4, 5, 6, 7))
 #define HSUM(v) ((((v).s0 + (v).s1) + ((v).s2 + (v).s3)) + (((v).s4 + (v).s5) + ((v).s6 + (v).s7)))
-#define HMAX(v) fmax(fmax(fmax((v).s0, (v).s1), fmax((v).s2, (v).s3)), \
-                     fmax(fmax((v).s4, (v).s5), fmax((v).s6, (v).s7)))
+#define HMIN(v) fmin(fmin(fmin((v).s0, (v).s1), fmin((v).s2, (v).s3)), \
+                     fmin(fmin((v).s4, (v).s5), fmin((v).s6, (v).s7)))
 #else
 #error "LANES must be 4 or 8"
 #endif
@@ -69,10 +73,10 @@ __kernel void sph_forces(const uint n, const uint n_fluid, __constant real *P, G
 #if SPH_DIM == 3
     const __global real *zs = soa + 2 * stride;
     const __global real *vxs = soa + 3 * stride, *vys = soa + 4 * stride, *vzs = soa + 5 * stride;
-    const __global real *rhos = soa + 6 * stride, *pts = soa + 7 * stride;
+    const __global real *isrs = soa + 6 * stride, *pts = soa + 7 * stride;
 #else
     const __global real *vxs = soa + 2 * stride, *vys = soa + 3 * stride;
-    const __global real *rhos = soa + 4 * stride, *pts = soa + 5 * stride;
+    const __global real *isrs = soa + 4 * stride, *pts = soa + 5 * stride;
 #endif
     const real3 pi3 = LOAD3(position, i);
     const realv xi = xs[i], yi = ys[i], vxi = vxs[i], vyi = vys[i];
@@ -80,10 +84,10 @@ __kernel void sph_forces(const uint n, const uint n_fluid, __constant real *P, G
     const realv zi = zs[i], vzi = vzs[i];
     realv az = 0;
 #endif
-    const realv rhoi = rhos[i], pti = pts[i];
-    const realv support2 = SPH_SUPPORT2, inv_h = SPH_INV_H, gradf = SPH_GRADF, h = SPH_H;
-    const realv eta2 = SPH_ETA2, alpha_c0 = SPH_ALPHA * SPH_C0;
-    realv ax = 0, ay = 0, drho = 0, mu_max = 0;
+    const realv pti = pts[i];
+    const realv support2 = SPH_SUPPORT2, half_inv_h = (real)0.5 * SPH_INV_H, gradf = SPH_GRADF;
+    const realv h = SPH_H, eta2 = SPH_ETA2, av_i = SPH_ALPHA * SPH_C0 * isrs[i];
+    realv ax = 0, ay = 0, drho = 0, mu_min = 0;
     const int3 c = GRID_CELL(pi3);
     GRID_FOR_EACH_RUN(c, j0, j1) {
         for (uint j = j0; j < j1; j += LANES) {
@@ -97,14 +101,13 @@ __kernel void sph_forces(const uint n, const uint n_fluid, __constant real *P, G
             vr = vr + (vzi - VLOAD(vzs, j)) * dz;
 #endif
             const maskv near = live & (r2 < support2);
-            const realv t = (realv)1 - (realv)0.5 * (sqrt(r2) * inv_h);
+            const realv t = (realv)1 - sqrt(r2) * half_inv_h;
             const realv f = near ? gradf * (t * t * t) : (realv)0;
             drho += f * vr;
             realv mu = (h * vr) / (r2 + eta2);
-            mu = (near & (vr < (realv)0)) ? mu : (realv)0;
-            mu_max = (-mu > mu_max) ? -mu : mu_max;
-            const realv coef = (pti + VLOAD(pts, j))
-                               - alpha_c0 * mu / ((realv)0.5 * (rhoi + VLOAD(rhos, j)));
+            mu = (near & (vr < (realv)0)) ? mu : (realv)0;                 // mu <= 0
+            mu_min = (mu < mu_min) ? mu : mu_min;
+            const realv coef = (pti + VLOAD(pts, j)) - (av_i * VLOAD(isrs, j)) * mu;
             const realv w = coef * f;
             ax -= w * dx;
             ay -= w * dy;
@@ -114,7 +117,7 @@ __kernel void sph_forces(const uint n, const uint n_fluid, __constant real *P, G
         }
     }
     real drho_i = SPH_MASS * HSUM(drho);
-    real limit = SPH_CFL * SPH_H / (SPH_C0 + HMAX(mu_max));
+    real limit = SPH_CFL * SPH_H / (SPH_C0 - HMIN(mu_min));
     vec_t a = (vec_t)(0);
     if (id[i] < n_fluid) {
 #if SPH_DIM == 3

@@ -1,11 +1,11 @@
-// sph_pack: the sorted state as structure-of-arrays, plus p/rho^2, for sph_forces.
+// sph_pack: the sorted state as structure-of-arrays, with 1/sqrt(rho) and p/rho^2.
 //
 // sph_forces reads LANES neighbours at a time with vloadN, which needs each
-// component contiguous: x[], y[], (z[]), vx[], vy[], (vz[]), rho[], p/rho^2[],
+// component contiguous: x[], y[], (z[]), vx[], vy[], (vz[]), 1/sqrt(rho)[], p/rho^2[],
 // each `stride` long (n rounded up, plus LANES of padding so a vector load that
 // starts inside a run never reads past the buffer; padded lanes are masked).
-// Computing the Tait pressure term here, once per particle, saves the EOS and a
-// division per neighbour pair. A stream pass: work-item i writes slot i of each
+// Computing the Tait pressure term and 1/sqrt(rho) here, once per particle, saves
+// the EOS and two divisions per neighbour pair. A stream pass: work-item i writes slot i of each
 // field (i < stride; slots >= n get harmless padding).
 #include "sph.h"
 
@@ -32,6 +32,6 @@ __kernel void sph_pack(const uint n, const uint stride, __constant real *P,
 #if SPH_DIM == 3
     soa[k++ * stride + i] = v.z;
 #endif
-    soa[k++ * stride + i] = rho;
+    soa[k++ * stride + i] = (real)1 / sqrt(rho);
     soa[k++ * stride + i] = tait_pressure(rho, P) / (rho * rho);
 }

@@ -19,10 +19,17 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
-    "harmonic_oscillator", "harmonic_energy",
-    "solve_kepler", "kepler_period", "kepler_orbit", "kepler_energy", "kepler_angular_momentum",
     "KeplerState",
-    "projectile", "projectile_linear_drag", "projectile_energy",
+    "harmonic_energy",
+    "harmonic_oscillator",
+    "kepler_angular_momentum",
+    "kepler_energy",
+    "kepler_orbit",
+    "kepler_period",
+    "projectile",
+    "projectile_energy",
+    "projectile_linear_drag",
+    "solve_kepler",
 ]
 
 

@@ -36,7 +36,14 @@ import pyopencl as cl
 from .build import build_pass
 from .errors import StreamsimError
 
-__all__ = ["measure_triad", "measure_numpy_triad", "measure_triads", "summarize"]
+__all__ = [
+    "NumpyTriad",
+    "OpenCLTriad",
+    "measure_numpy_triad",
+    "measure_triad",
+    "measure_triads",
+    "summarize",
+]
 
 TRIAD_WIDTHS = (1, 2, 4, 8, 16)
 DEFAULT_WIDTH = 8      # W >= 4 all ran at the same GB/s here (within noise); W = 1 was slower
@@ -54,8 +61,10 @@ def summarize(gbps: list[float]) -> dict:
             "gbps_samples": [float(x) for x in g]}
 
 
-class _Timed:
-    """One triad implementation: ``once()`` runs it, ``sync()`` waits for it."""
+class Triad:
+    """One triad implementation, for callers that interleave it with their own timed
+    work (``streamsim bench throughput``): ``calibrate(warmup, min_seconds)`` once, then
+    ``repeat()`` returns the GB/s of one timed repeat; ``check()`` verifies the values."""
 
     bytes_counted: int
 
@@ -65,7 +74,7 @@ class _Timed:
     def sync(self) -> None:
         pass
 
-    def calibrate(self, warmup: int, min_seconds: float) -> int:
+    def calibrate(self, warmup: int = 3, min_seconds: float = 0.02) -> int:
         for _ in range(max(1, warmup)):
             self.once()
         self.sync()
@@ -86,9 +95,9 @@ class _Timed:
         return self.bytes_counted / seconds / 1e9
 
 
-class _OpenCLTriad(_Timed):
-    def __init__(self, device, n_bytes_per_array: int, precision: str, width: int,
-                 local_size: int | None):
+class OpenCLTriad(Triad):
+    def __init__(self, device, n_bytes_per_array: int, precision: str = "float32",
+                 width: int = DEFAULT_WIDTH, local_size: int | None = None):
         if width not in TRIAD_WIDTHS:
             raise StreamsimError(f"triad width must be one of {TRIAD_WIDTHS}, got {width}")
         self.device, self.queue = device, device.queue
@@ -137,12 +146,12 @@ class _OpenCLTriad(_Timed):
             raise StreamsimError("triad kernel produced wrong values (expected a = 1 + 3 * 2)")
 
 
-class _NumpyTriad(_Timed):
+class NumpyTriad(Triad):
     """a = b + s c as a numpy user writes it without temporaries: c * s into a, then
     a + b into a (two passes; STREAM still counts 3 arrays, so numpy's figure is
     the bandwidth it delivers to the algorithm, not the traffic it causes)."""
 
-    def __init__(self, n_bytes_per_array: int, dtype):
+    def __init__(self, n_bytes_per_array: int, dtype=np.float32):
         self.dtype = np.dtype(dtype)
         n = max(1, int(n_bytes_per_array) // self.dtype.itemsize)
         self.elements = n
@@ -162,7 +171,7 @@ class _NumpyTriad(_Timed):
             raise StreamsimError("numpy triad produced wrong values")
 
 
-def _result(impl: _Timed, samples: list[float], repeats: int, warmup: int, **extra) -> dict:
+def _result(impl: Triad, samples: list[float], repeats: int, warmup: int, **extra) -> dict:
     out = summarize(samples)
     out.update(bytes_per_array=impl.bytes_per_array, elements=impl.elements,
                bytes_counted=impl.bytes_counted, repeats=repeats, warmup=warmup,
@@ -172,11 +181,11 @@ def _result(impl: _Timed, samples: list[float], repeats: int, warmup: int, **ext
     return out
 
 
-def _opencl_extra(impl: _OpenCLTriad) -> dict:
+def _opencl_extra(impl: OpenCLTriad) -> dict:
     info = getattr(impl.device, "info", None)
-    return dict(backend="opencl", precision=impl.precision, width=impl.width,
-                local_size=impl.local_size, build_seconds=impl.build_seconds,
-                device=info.describe() if info is not None else str(impl.device))
+    return {"backend": "opencl", "precision": impl.precision, "width": impl.width,
+            "local_size": impl.local_size, "build_seconds": impl.build_seconds,
+            "device": info.describe() if info is not None else str(impl.device)}
 
 
 def measure_triad(device, n_bytes_per_array: int, repeats: int = 11, *,
@@ -194,7 +203,7 @@ def measure_triad(device, n_bytes_per_array: int, repeats: int = 11, *,
     """
     if repeats < 1:
         raise StreamsimError("repeats must be >= 1")
-    impl = _OpenCLTriad(device, n_bytes_per_array, precision, width, local_size)
+    impl = OpenCLTriad(device, n_bytes_per_array, precision, width, local_size)
     impl.calibrate(warmup, min_seconds)
     samples = [impl.repeat() for _ in range(repeats)]
     impl.check()
@@ -206,7 +215,7 @@ def measure_numpy_triad(n_bytes_per_array: int, repeats: int = 11, *, dtype=np.f
     """The same triad in numpy, same keys as ``measure_triad`` (backend "numpy")."""
     if repeats < 1:
         raise StreamsimError("repeats must be >= 1")
-    impl = _NumpyTriad(n_bytes_per_array, dtype)
+    impl = NumpyTriad(n_bytes_per_array, dtype)
     impl.calibrate(warmup, min_seconds)
     samples = [impl.repeat() for _ in range(repeats)]
     impl.check()
@@ -222,8 +231,8 @@ def measure_triads(device, n_bytes_per_array: int, repeats: int = 11, *,
     "ratio_median": median over repeats of opencl GB/s / numpy GB/s}``."""
     if repeats < 1:
         raise StreamsimError("repeats must be >= 1")
-    ocl = _OpenCLTriad(device, n_bytes_per_array, precision, width, local_size)
-    npy = _NumpyTriad(n_bytes_per_array, _DTYPES[precision])
+    ocl = OpenCLTriad(device, n_bytes_per_array, precision, width, local_size)
+    npy = NumpyTriad(n_bytes_per_array, _DTYPES[precision])
     ocl.calibrate(warmup, min_seconds)
     npy.calibrate(warmup, min_seconds)
     s_ocl, s_npy = [], []

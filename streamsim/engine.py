@@ -39,18 +39,22 @@ class OpenCLBackend:
                                      plan.precision)
         except cl.MemoryError as exc:
             raise DeviceError(f"device out of memory allocating {total / 2**20:.1f} MiB: {exc}") from None
-        for p in plan.passes:
+        for p in plan.prologue + plan.passes:
             p.build(device.context, plan.precision)
 
-    def load(self, arrays: dict[str, np.ndarray]) -> None:
+    def load(self, arrays: dict[str, np.ndarray], uniforms: StepUniforms) -> None:
         for name in self.state.specs:
             self.state.upload(name, arrays[name])
+        self._run(self.plan.prologue, uniforms)
 
-    def step(self, uniforms: StepUniforms) -> None:
+    def _run(self, passes, uniforms) -> None:
         queue = self.device.queue
-        for p in self.plan.passes:
+        for p in passes:
             p.enqueue(queue, self.state, uniforms, self.local_size)
             self.state.swap(p.writes)
+
+    def step(self, uniforms: StepUniforms) -> None:
+        self._run(self.plan.passes, uniforms)
 
     def read(self) -> dict[str, np.ndarray]:
         return self.state.download_all()
@@ -64,19 +68,23 @@ class NumpyBackend:
         self.plan, self.n = plan, n
         self.arrays: dict[str, np.ndarray] = {}
         self.scratch: dict[str, np.ndarray] = {}
-        for p in plan.passes:
+        for p in plan.prologue + plan.passes:
             p.build_reference(plan.precision)
 
-    def load(self, arrays):
+    def load(self, arrays, uniforms):
         for spec in self.plan.attributes:
             self.arrays[spec.name] = np.ascontiguousarray(
                 arrays[spec.name], dtype=spec.dtype(self.plan.precision)).reshape(spec.shape(self.n))
+        self._run(self.plan.prologue, uniforms)
 
-    def step(self, uniforms):
-        for p in self.plan.passes:
+    def _run(self, passes, uniforms):
+        for p in passes:
             out = p.reference(self.arrays, self.scratch, uniforms)
             for name, value in out.items():
                 (self.arrays if name in self.arrays else self.scratch)[name] = value
+
+    def step(self, uniforms):
+        self._run(self.plan.passes, uniforms)
 
     def read(self):
         return {k: v.copy() for k, v in self.arrays.items()}
@@ -115,18 +123,21 @@ class Simulation:
             self.backend = OpenCLBackend(self.plan, self.n, self.device, local_size)
         else:
             self.backend = NumpyBackend(self.plan, self.n)
-        self.backend.load(initial)
         self.steps_done = 0
         self.dt = scene.time.dt
+        self.backend.load(initial, self._uniforms())
 
     # --- stepping -------------------------------------------------------------------
     @property
     def time(self) -> float:
         return self.steps_done * self.dt     # t = k dt exactly: no drift from summing dt
 
+    def _uniforms(self) -> StepUniforms:
+        return StepUniforms(self.dt, self.time, self.steps_done)
+
     def step(self, count: int = 1) -> None:
         for _ in range(count):
-            self.backend.step(StepUniforms(self.dt, self.time, self.steps_done))
+            self.backend.step(self._uniforms())
             self.steps_done += 1
 
     run = step
@@ -149,8 +160,8 @@ class Simulation:
         missing = [s.name for s in self.plan.attributes if s.name not in arrays]
         if missing:
             raise SceneError(f"snapshot lacks {', '.join(missing)}")
-        self.backend.load(arrays)
         self.steps_done = int(steps_done)
+        self.backend.load(arrays, self._uniforms())
 
     def check_finite(self, arrays: dict[str, np.ndarray] | None = None) -> None:
         """Raise NumericalError naming the step, particle and attribute of the first NaN/Inf."""

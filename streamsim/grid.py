@@ -66,7 +66,7 @@ class NeighbourGrid:
 
     def __init__(self, context: cl.Context, queue: cl.CommandQueue, origin, cell_size: float,
                  dims, precision: str = "float32", local_size: int | None = None,
-                 chunk: int | None = None):
+                 chunk: int | None = None, max_digit_bits: int = 8):
         dims = tuple(int(d) for d in dims)
         if len(dims) != 3 or min(dims) < 1:
             raise SceneError(f"grid dims must be three integers >= 1, got {dims!r}")
@@ -84,8 +84,10 @@ class NeighbourGrid:
         self.chunk = chunk
         self.real = np.float32 if precision == "float32" else np.float64
         self.key_bits = max(1, (ncells - 1).bit_length())
-        # Digit passes of at most 8 bits, split evenly (19 bits -> 3 passes of 7 bits).
-        self.digit_passes = -(-self.key_bits // 8)
+        # Digit passes of at most max_digit_bits, split evenly (19 bits, 8 -> 3 passes
+        # of 7 bits). Wider digits mean fewer passes but RADIX counters per chunk.
+        self.max_digit_bits = max_digit_bits
+        self.digit_passes = -(-self.key_bits // max_digit_bits)
         self.digit_bits = -(-self.key_bits // self.digit_passes)
         self.radix = 1 << self.digit_bits
         self._built: dict[tuple, _GridPass] = {}
@@ -162,7 +164,7 @@ class NeighbourGrid:
 
     def _chunking(self, n: int) -> tuple[int, int]:
         """(chunk, nchunks) of the radix passes: independent of the work-group size."""
-        chunk = self.chunk or max(256, -(-n // 512))
+        chunk = self.chunk or max(256, 2 * self.radix, -(-n // 512))
         return chunk, max(1, -(-n // chunk))
 
     def _run(self, p: _GridPass, args: list, items: int):

@@ -13,6 +13,8 @@ are streamsim/reference/nbody.py.
 Local size: the kernels are correct for any local size, but PoCL would pick a
 divisor of n (1 for a prime n), so the passes use ``local_size`` (default
 LOCAL_SIZE, capped by what the device allows) unless the engine passes one.
+On a GPU the kernels are built with scalar lanes (VW = 1) instead of the
+512-bit vectors a CPU wants.
 """
 from __future__ import annotations
 
@@ -55,7 +57,7 @@ class _NBodyPass(Pass):
     compensated: bool = False
     fast_math: bool = False
     local_size: int = LOCAL_SIZE
-    tile: int | None = None            # bodies per local-memory tile (kernel default 512)
+    tile: int | None = None            # bodies per local-memory tile (default: nbody.h)
 
     def __post_init__(self):
         if not (math.isfinite(self.G) and math.isfinite(self.mass)):
@@ -72,6 +74,10 @@ class _NBodyPass(Pass):
 
     def build(self, context: cl.Context, precision: str) -> None:
         _check_softening(self.eps, precision)
+        if context.devices[0].type & cl.device_type.GPU and "VW" not in self.defines:
+            # SIMT hardware vectorizes across work-items: one lane each (VW = 1), as
+            # tested on PoCL by tests/test_nbody_accel.py::test_kernel_variants.
+            self.defines = {**self.defines, "VW": 1}
         super().build(context, precision)
 
     def build_reference(self, precision: str) -> None:

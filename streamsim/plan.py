@@ -28,6 +28,9 @@ class Plan:
     attributes: list[AttributeSpec]
     passes: list[Pass]
     notes: list[str] = field(default_factory=list)
+    # passes run once after the state is loaded (and after a restore), e.g. the first
+    # gather of a leapfrog whose acceleration is then carried from step to step
+    prologue: list[Pass] = field(default_factory=list)
     # how to compute diagnostics beyond the generic ones (set by physics families)
     extra_diagnostics: Callable | None = None
     # a family that builds its own initial state (N-body generators, SPH setups)
@@ -50,6 +53,7 @@ class Plan:
             "integrator": self.scene.integrator,
             "passes": [dict(p.describe(), bytes_per_particle=p.bytes_per_particle(shape))
                        for p in self.passes],
+            "prologue": [p.name for p in self.prologue],
             "buffers": buffers,
             "bytes_per_particle_step": self.bytes_per_particle_step(shape),
             "notes": list(self.notes),
@@ -98,6 +102,7 @@ PLAN_BUILDERS: list[Callable[[Scene, str], Plan | None]] = []
 def build_plan(scene: Scene, precision: str | None = None) -> Plan:
     from .render import kinematic_plan  # noqa: F401  (registers the [kinematic] builder)
     precision = precision or scene.precision
+    from . import nbody_plan  # noqa: F401  (registers the N-body family)
     for builder in PLAN_BUILDERS:
         plan = builder(scene, precision)
         if plan is not None:

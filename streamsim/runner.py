@@ -136,9 +136,12 @@ class Run:
             row.update(extra(sim, arrays))
         return row
 
-    def start(self, resume: bool) -> None:
+    def build(self) -> None:
+        """Make the simulation (device checks, compile); nothing is written yet."""
         self.sim = Simulation(self.scene, backend=self.opts.backend, precision=self.opts.precision,
                               device=self.opts.device)
+
+    def start(self, resume: bool) -> None:
         self.snapshots = self.out / SNAPSHOT_DIR
         if resume:
             snap = last_snapshot(self.out)
@@ -258,12 +261,13 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
         from .outputs import atomic_write_text
         atomic_write_text(out / "scene.toml", src.read_text())
     run = Run(scene, out, opts, quiet=quiet, log=log)
-    run.start(resume)
-    first_step = run.sim.steps_done
+    run.build()
     renderer = None
-    if opts.render or opts.video:
+    if opts.render or opts.video:     # before anything is written: a missing EGL leaves no debris
         from .render.job import RenderJob
         renderer = RenderJob.for_run(run)
+    run.start(resume)
+    first_step = run.sim.steps_done
     write_json(out / "run.json", run_json(run, "running", None))
     try:
         timings = run.execute(renderer)

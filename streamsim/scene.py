@@ -347,7 +347,7 @@ def resolve_scene(name_or_path) -> Path:
     """A path, or the name of a bundled scene (``fountain`` -> scenes/fountain.toml)."""
     from .paths import SCENE_DIR
     p = Path(name_or_path)
-    if p.exists() or p.suffix == ".toml":
+    if p.is_file() or p.suffix == ".toml":
         return p
     candidate = SCENE_DIR / f"{name_or_path}.toml"
     return candidate if candidate.exists() else p

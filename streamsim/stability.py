@@ -51,7 +51,7 @@ inaccurate yields warnings the engine prints.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -59,9 +59,17 @@ from .errors import SceneError
 from .integrators import INTEGRATORS, Integrator
 
 __all__ = [
-    "step_matrix", "growth_per_step", "is_stable", "oscillator_limit", "drag_limit",
-    "euler_growth_dt", "softening_omega", "nbody_dt_limit", "sph_dt_terms", "sph_dt_limit",
     "check_dt",
+    "drag_limit",
+    "euler_growth_dt",
+    "growth_per_step",
+    "is_stable",
+    "nbody_dt_limit",
+    "oscillator_limit",
+    "softening_omega",
+    "sph_dt_limit",
+    "sph_dt_terms",
+    "step_matrix",
 ]
 
 # Relative slack of the stability test: det and trace carry a few ulps of rounding,
@@ -142,12 +150,12 @@ def _first_unstable(stable, upper: float, grid: int = 8000) -> float:
     return lo
 
 
-@lru_cache(maxsize=None)
+@cache
 def _oscillator_limit(name: str) -> float:
     return _first_unstable(lambda y: is_stable(name, 1.0, y), upper=8.0)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _drag_limit(name: str) -> float:
     return _first_unstable(lambda y: is_stable(name, 0.0, y, k=1.0), upper=8.0)
 

@@ -6,8 +6,16 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from streamsim.analytic import (
-    harmonic_energy, harmonic_oscillator, kepler_angular_momentum, kepler_energy, kepler_orbit,
-    kepler_period, projectile, projectile_energy, projectile_linear_drag, solve_kepler,
+    harmonic_energy,
+    harmonic_oscillator,
+    kepler_angular_momentum,
+    kepler_energy,
+    kepler_orbit,
+    kepler_period,
+    projectile,
+    projectile_energy,
+    projectile_linear_drag,
+    solve_kepler,
 )
 
 EPS = np.finfo(np.float64).eps
@@ -186,7 +194,7 @@ def test_linear_drag_ode_residual(k):
     t = np.linspace(0, 5, 101)
     h = 1e-4
     xm, vm = projectile_linear_drag(t - h, PX0, PV0, GRAV, k)
-    x, v = projectile_linear_drag(t, PX0, PV0, GRAV, k)
+    _, v = projectile_linear_drag(t, PX0, PV0, GRAV, k)
     xp, vp = projectile_linear_drag(t + h, PX0, PV0, GRAV, k)
     scale = np.abs(PV0).max() * max(k, 1.0) + 9.81
     # Central first differences: truncation h^2 |v'''| / 6 <= h^2 k^2 scale / 6 ~ 3e-8 at

@@ -85,7 +85,8 @@ def masses(n, seed=1):
 PRECISIONS = ["float32", "float64"]
 
 
-# n = 1000 and 1537 are not multiples of the 512-body tile (nor of 16); 2048 is.
+# n = 1000 and 1537 are not multiples of the tile (1024 float, 512 double bodies) nor of
+# the vector width; 2048 is: a partial last tile, and full tiles only.
 @pytest.mark.parametrize("n", [1000, 1537, 2048])
 @pytest.mark.parametrize("per_body", [False, True], ids=["equal-mass", "per-body-mass"])
 @pytest.mark.parametrize("precision", PRECISIONS)

@@ -37,6 +37,23 @@ def _bytes(queue, buf):
 @pytest.mark.parametrize("precision", ["float32", "float64"])
 def test_every_pass_writes_only_its_outputs(device, features, integrator, top, fuse, precision):
     scene = scene_from_dict(scene_dict(features, integrator, fuse=fuse, **top))
+    _check_passes(device, scene, precision)
+
+
+@pytest.mark.parametrize("integrator", ["leapfrog", "yoshida4", "rk4", "euler"])
+def test_gather_plans_follow_the_stream_rule(device, integrator):
+    import dataclasses
+    from streamsim.paths import SCENE_DIR
+    from streamsim.scene import load_scene
+    scene = load_scene(SCENE_DIR / "kepler.toml").replace(integrator=integrator)
+    if integrator == "rk4":     # with a boundary and a local force too
+        scene = scene_from_dict(dict(scene_dict(("boundaries",), "rk4"),
+                                     nbody={"G": 1.0, "softening": 0.05}))
+        scene = scene.replace(particles=dataclasses.replace(scene.particles, count=300))
+    _check_passes(device, scene)
+
+
+def _check_passes(device, scene, precision=None):
     sim = Simulation(scene, precision=precision, device=device)
     sim.step(3)                                  # a state with live and dead particles
     state, queue = sim.backend.state, device.queue

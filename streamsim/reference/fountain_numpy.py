@@ -34,27 +34,28 @@ One step, for every particle (semantics of the engine's default integrator,
 ``symplectic_euler`` in streamsim/integrators.py, with drag applied by its
 exact flow, half before and half after the kick):
 
-1. emitter (optional): ``age += dt``; a particle with ``age >= lifetime`` is
-   reborn at the emitter centre with a velocity in the emitter's cone, a new
-   lifetime and age 0 (numpy's Generator: statistically, not bit-, equal to
-   the engine's counter-based draws);
-2. kick, v' = g - k1 v - k2 |v| v: ``v <- D(h/2) v``, ``v <- v + g h``,
+1. kick, v' = g - k1 v - k2 |v| v: ``v <- D(h/2) v``, ``v <- v + g h``,
    ``v <- D(h/2) v`` with the exact drag flow over a time ``tau``
        D(tau) v = v exp(-k1 tau) / (1 + k2 |v| tau phi1(k1 tau)),
        phi1(z) = (1 - exp(-z)) / z,
    the solution of s' = -k1 s - k2 s^2 for the speed s along a fixed direction
    (Bernoulli equation; with k2 = 0 it is one multiply by exp(-k1 h) per half,
    folded into a single affine map ``v <- c v + b``);
-3. drift (symplectic Euler): ``x <- x + h v``;
-4. planes, for each plane (point p, unit normal n towards the allowed side):
-   d = (x - p).n; where d < 0 the particle is put back on the plane,
+2. drift (symplectic Euler): ``x <- x + h v``;
+3. planes, for each plane in order (point p, unit normal n towards the allowed
+   side): d = (x - p).n; where d < 0 the particle is put back on the plane,
    ``x <- x - d n``, and if it is also approaching (v.n < 0) it bounces:
    the normal velocity is reversed and scaled by the restitution e, the
    tangential one scaled by (1 - friction f):
        v <- (1 - f) (v - (v.n) n) - e (v.n) n = (1 - f) v - (1 - f + e)(v.n) n.
    Few hits: the hit rows are gathered, updated and scattered back; many
    (a resting layer): masked arithmetic over all rows. Both evaluate the same
-   expression per element, so the result does not depend on the path.
+   expression per element, so the result does not depend on the path;
+4. emitter (optional): ``age += h``; a particle with ``age >= lifetime`` is
+   reborn at the emitter centre with a velocity in the emitter's cone, a new
+   lifetime and age 0, so that after every step ``age`` is the time since
+   birth (numpy's Generator: statistically, not bit-, equal to the engine's
+   counter-based draws).
 """
 from __future__ import annotations
 
@@ -98,9 +99,10 @@ class NumpyFountain:
     ``plane_point``/``plane_normal`` are (3,) for one plane or (P, 3) for several
     (normals are normalised here). State: ``position``, ``velocity`` (N, 3) and,
     with an emitter, ``age``, ``lifetime`` (N,), all of ``dtype``. Without an
-    emitter the particles start uniformly in the box [-1, 1] x [0, 2] x [-1, 1]
-    above the first plane's point, with velocities uniform in [-1, 1]^3;
-    ``set_state`` replaces them.
+    emitter the particles start uniformly in the box (-1, 0, -1) + [0, 2]^3 about
+    the first plane's point, with velocities uniform in [-1, 1]^3; with one, at
+    their ballistic state for ages spread over their lifetimes. ``set_state``
+    replaces position and velocity. ``chunk``: particles per cache block.
     """
 
     def __init__(self, n: int, g=(0.0, -9.81, 0.0), k_linear: float = 0.0,
@@ -119,7 +121,6 @@ class NumpyFountain:
         self.emitter = emitter
         self.rng = np.random.default_rng(seed)
         real = self.dtype.type
-        self._real = real
 
         points = np.atleast_2d(np.asarray(plane_point, dtype=np.float64))
         normals = np.atleast_2d(np.asarray(plane_normal, dtype=np.float64))
@@ -134,7 +135,7 @@ class NumpyFountain:
 
         h = self.dt
         self.g = np.asarray(g, dtype=np.float64)
-        half = np.exp(-self.k_linear * h / 2)              # exp(-k1 h/2), step 2
+        half = np.exp(-self.k_linear * h / 2)              # exp(-k1 h/2), step 1
         # Quadratic drag needs |v| before and after the kick; without it the whole
         # kick is the affine map v <- half^2 v + half h g.
         self._scale = real(half * half)
@@ -156,7 +157,7 @@ class NumpyFountain:
         self._hit = np.empty(n, bool)
         self._col = np.empty(n, self.dtype)
         self._full = (np.empty(n, self.dtype), self._col, np.empty(n, self.dtype),
-                      np.empty(n, bool))                     # dense-path scratch
+                      np.empty(n, bool), np.empty(n, bool))  # dense-path scratch
 
         self.position = np.empty((n, 3), self.dtype)
         self.velocity = np.empty((n, 3), self.dtype)
@@ -174,12 +175,19 @@ class NumpyFountain:
             self.lifetime = np.empty(n, self.dtype)
             self._dead = np.empty(n, bool)
             self._birth(np.arange(n))
-            # Steady state from the start: ages spread over each lifetime, with the
-            # ballistic state a particle of that age would have (gravity only).
+            # Near steady state from the start: ages spread over each lifetime, with the
+            # ballistic state a particle of that age would have (gravity only); one that
+            # would be below the first plane has landed and lies on it at rest.
             self.age[:] = self.rng.random(n) * self.lifetime
             a = self.age.astype(np.float64)[:, None]
-            self.position[:] = self.position + self.velocity * a + 0.5 * self.g * a * a
-            self.velocity[:] = self.velocity + self.g * a
+            x = self.position + self.velocity * a + 0.5 * self.g * a * a
+            v = self.velocity + self.g * a
+            p0, n0 = points[0], normals[0]
+            d = (x - p0) @ n0
+            landed = d < 0
+            x[landed] -= d[landed, None] * n0
+            v[landed] = 0.0
+            self.position[:], self.velocity[:] = x, v
         else:
             lo = points[0] + np.array([-1.0, 0.0, -1.0])
             self.position[:] = lo + self.rng.random((n, 3)) * 2.0
@@ -212,12 +220,7 @@ class NumpyFountain:
         x, v, xn, hit = self.position, self.velocity, self._xn, self._hit
         (_, offset0, terms0), rest = self._planes[0], self._planes[1:]
         for _ in range(steps):
-            if self.emitter is not None:                                      # step 1
-                np.add(self.age, self._h, out=self.age)
-                dead = np.greater_equal(self.age, self.lifetime, out=self._dead)
-                if dead.any():
-                    self._birth(np.flatnonzero(dead))
-            for lo in range(0, self.n, self.chunk):                          # steps 2-4
+            for lo in range(0, self.n, self.chunk):                          # steps 1-3
                 hi = min(lo + self.chunk, self.n)
                 self._kick_drift(x[lo:hi], v[lo:hi], hi - lo)
                 # The first plane's test while the chunk is in cache: x.n < p.n <=> d < 0.
@@ -229,6 +232,11 @@ class NumpyFountain:
                 self._dot(x, terms, xn, self._col)
                 np.less(xn, offset, out=hit)
                 self._respond(plane)
+            if self.emitter is not None:                                      # step 4
+                np.add(self.age, self._h, out=self.age)
+                dead = np.greater_equal(self.age, self.lifetime, out=self._dead)
+                if dead.any():
+                    self._birth(np.flatnonzero(dead))
             self.steps_taken += 1
 
     @staticmethod
@@ -244,14 +252,14 @@ class NumpyFountain:
         return out
 
     def _kick_drift(self, x: np.ndarray, v: np.ndarray, m: int) -> None:
-        if self.k_quadratic == 0.0:                                           # step 2
+        if self.k_quadratic == 0.0:                                           # step 1
             np.multiply(v, self._scale, out=v)
         else:
             self._drag(v, m)
         np.add(v, self._shift_rows[:m], out=v)
         if self.k_quadratic != 0.0:
             self._drag(v, m)
-        tmp = np.multiply(v, self._h, out=self._tmp3[:m])                      # step 3
+        tmp = np.multiply(v, self._h, out=self._tmp3[:m])                      # step 2
         np.add(x, tmp, out=x)
 
     def _drag(self, v: np.ndarray, m: int) -> None:
@@ -269,7 +277,7 @@ class NumpyFountain:
             np.multiply(v[:, k], s2, out=v[:, k])
 
     def _respond(self, plane) -> None:
-        """Step 4 for one plane, given ``_xn`` = x.n and ``_hit`` = (x.n < p.n)."""
+        """Step 3 for one plane, given ``_xn`` = x.n and ``_hit`` = (x.n < p.n)."""
         if not self._hit.any():
             return
         _, offset, terms = plane
@@ -288,7 +296,7 @@ class NumpyFountain:
         np.subtract(d, offset, out=d)
         m = idx.size
         scratch = (np.empty(m, self.dtype), np.empty(m, self.dtype), np.empty(m, self.dtype),
-                   np.empty(m, bool))
+                   np.empty(m, bool), np.empty(m, bool))
         self._bounce_rows(xi, vi, d, terms, None, scratch)
         self._rows_x.put(idx, xi.view(self._row_dtype).reshape(-1))
         self._rows_v.put(idx, vi.view(self._row_dtype).reshape(-1))
@@ -301,7 +309,7 @@ class NumpyFountain:
         slower. Both paths of ``_respond`` run this same expression per element,
         x - d n and v s + (bounce v.n [approaching]) n with s = keep where it bounces,
         else 1, so the result does not depend on which ran."""
-        vn, col, scale, approach = scratch
+        vn, col, scale, approach, other = scratch
         if hit is not None:
             np.minimum(d, 0, out=d)                              # 0 where it does not penetrate
         self._dot(v, terms, vn, col)
@@ -311,21 +319,21 @@ class NumpyFountain:
         np.multiply(vn, self._bounce, out=vn)
         np.multiply(vn, approach, out=vn)                        # 0 where it does not bounce
         if self._keep_t != 1:
-            scale.fill(1)
-            np.copyto(scale, self._keep_t, where=approach)
+            # keep * [approaching] + [not approaching]: keep or 1 exactly, and branch-free
+            # (copyto(..., where=mask) on a random mask is ~10x slower).
+            np.multiply(approach, self._keep_t, out=scale)
+            np.add(scale, np.logical_not(approach, out=other), out=scale)
         else:
             scale = None
         normal = dict(terms)
         for k in range(3):
             nk = normal.get(k)
-            if nk is not None:
-                np.multiply(d, nk, out=col)
-                np.subtract(x[:, k], col, out=x[:, k])
+            if nk is not None:                  # a unit component needs no multiply (x 1 is exact)
+                np.subtract(x[:, k], d if nk == 1 else np.multiply(d, nk, out=col), out=x[:, k])
             if scale is not None:
                 np.multiply(v[:, k], scale, out=v[:, k])
             if nk is not None:
-                np.multiply(vn, nk, out=col)
-                np.add(v[:, k], col, out=v[:, k])
+                np.add(v[:, k], vn if nk == 1 else np.multiply(vn, nk, out=col), out=v[:, k])
 
     # -- the traffic model -------------------------------------------------------
     def bytes_per_step(self) -> int:

@@ -98,44 +98,70 @@ class SPHReference:
     def rates(self):
         """(acceleration (n,3), drho/dt (n,), dt) at the current state.
 
-        Per-component 1-D arrays and np.take: fancy-indexing (n, 2) rows is several
-        times slower. Every pair is visited once; its terms go to both particles.
+        Per-component 1-D arrays and np.take (fancy-indexing (n, 2) rows is several
+        times slower), in-place arithmetic on the pair arrays. Every pair is visited
+        once; its terms go to both particles with bincount.
         """
         p, n, d = self.p, self.n, self.d
         i, j = self._pair_list()
         take = np.take
         rho = self.density
         comps = range(d)
-        xs = [np.ascontiguousarray(self.position[:, k]) for k in comps]
-        vs = [np.ascontiguousarray(self.velocity[:, k]) for k in comps]
-        rij = [take(xs[k], i) - take(xs[k], j) for k in comps]
+        rij = [take(self.position[:, k], i) for k in comps]
+        for k in comps:
+            rij[k] -= take(self.position[:, k], j)
         r2 = rij[0] * rij[0]
+        tmp = np.empty_like(r2)
         for k in range(1, d):
-            r2 += rij[k] * rij[k]
-        t = np.maximum(1.0 - (0.5 / p.h) * np.sqrt(r2), 0.0)   # 0 beyond the support
-        f = p.gradf * (t * t * t)                              # grad_i W_ij = f r_ij
-        vr = (take(vs[0], i) - take(vs[0], j)) * rij[0]
+            r2 += np.multiply(rij[k], rij[k], out=tmp)
+        t = np.sqrt(r2)
+        t *= -0.5 / p.h
+        t += 1.0
+        np.maximum(t, 0.0, out=t)                              # 0 beyond the support
+        f = t * t
+        f *= t
+        f *= p.gradf                                           # grad_i W_ij = f r_ij
+        vs = [self.velocity[:, k] for k in comps]
+        vr = take(vs[0], i)
+        vr -= take(vs[0], j)
+        vr *= rij[0]
         for k in range(1, d):
-            vr += (take(vs[k], i) - take(vs[k], j)) * rij[k]
+            dv = take(vs[k], i)
+            dv -= take(vs[k], j)
+            dv *= rij[k]
+            vr += dv
         fvr = f * vr                                           # symmetric in (i, j)
-        drho = p.mass * (np.bincount(i, fvr, n) + np.bincount(j, fvr, n))
+        drho = np.bincount(i, fvr, n)
+        drho += np.bincount(j, fvr, n)
+        drho *= p.mass
 
         pterm = p.B * (tait_power(rho / p.rho0, p.gamma) - 1.0) / (rho * rho)
-        coef = take(pterm, i) + take(pterm, j)
-        mu = (p.h * vr) / (r2 + p.eta2)
-        mu = np.minimum(mu, 0.0)                    # defined for approaching pairs only
-        mu[f == 0.0] = 0.0                          # and only within the support
-        coef -= (p.alpha * p.c0) * mu / (0.5 * (take(rho, i) + take(rho, j)))
-        w = coef * f
+        coef = take(pterm, i)
+        coef += take(pterm, j)
+        # mu_ij = h v.r / (r^2 + eta^2), for approaching pairs within the support only
+        mu = np.minimum(vr, 0.0)
+        mu *= p.h
+        r2 += p.eta2
+        mu /= r2
+        mu *= (t > 0.0)
+        isr = 1.0 / np.sqrt(rho)            # 1/rhobar = 1/sqrt(rho_i rho_j) (sph_forces.cl)
+        av = mu * (p.alpha * p.c0)
+        av *= take(isr, i)
+        av *= take(isr, j)
+        coef -= av
+        coef *= f                                              # w = coef f
         acc = np.zeros((n, 3))
         for k in comps:
-            wk = w * rij[k]
-            acc[:, k] = p.mass * (np.bincount(j, wk, n) - np.bincount(i, wk, n))
-        acc[:, :d] += np.asarray(p.gravity[:d])
-        acc[~self.fluid] = 0.0
+            wk = np.multiply(coef, rij[k], out=tmp)
+            acc[:, k] = np.bincount(j, wk, n)
+            acc[:, k] -= np.bincount(i, wk, n)
+            acc[:, k] *= p.mass
+        nf = self.n_fluid
+        acc[:nf, :d] += np.asarray(p.gravity[:d])
+        acc[nf:] = 0.0
 
         mu_max = float(-mu.min()) if len(mu) else 0.0
-        a_max = float(np.sqrt(np.max(np.sum(acc[self.fluid] ** 2, axis=1)))) if self.n_fluid else 0.0
+        a_max = float(np.sqrt(np.max(np.einsum("ij,ij->i", acc[:nf], acc[:nf])))) if nf else 0.0
         dt = min(p.cfl * p.h / (p.c0 + mu_max), p.dt_cap)
         if a_max > 0:
             dt = min(dt, p.cforce * math.sqrt(p.h / a_max))
@@ -150,13 +176,13 @@ class SPHReference:
             span = dt if euler else self.dt + dt
             v_old = self.velocity if euler else self.velocity_prev
             rho_old = self.density if euler else self.density_prev
-            f = self.fluid
+            nf = self.n_fluid                   # fluid particles come first (ids)
             x_new = self.position.copy()
-            x_new[f] = self.position[f] + dt * self.velocity[f] + (0.5 * dt * dt) * acc[f]
+            x_new[:nf] += dt * self.velocity[:nf] + (0.5 * dt * dt) * acc[:nf]
             v_new = self.velocity.copy()
-            v_new[f] = v_old[f] + span * acc[f]
+            v_new[:nf] = v_old[:nf] + span * acc[:nf]
             rho_new = rho_old + span * drho
-            rho_new[~f] = np.maximum(rho_new[~f], self.p.rho0)
+            np.maximum(rho_new[nf:], self.p.rho0, out=rho_new[nf:])
             self.velocity_prev, self.density_prev = self.velocity, self.density
             self.position, self.velocity, self.density = x_new, v_new, rho_new
             self.dt = dt

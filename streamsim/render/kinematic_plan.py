@@ -138,7 +138,7 @@ def parse_kinematic(scene: Scene) -> dict:
     out = {"type": kind, "resolution": (nu, nv)}
     if kind == "morph":
         out["rest"] = kref.square_grid(nu, nv)
-        out["pass"] = dict()
+        out["pass"] = {}
         return out
     params = {"amplitude": _number(table, "amplitude", WAVE_DEFAULTS["amplitude"]),
               "wavelength": _number(table, "wavelength", WAVE_DEFAULTS["wavelength"],

@@ -26,9 +26,14 @@ def frame_path(folder, index: int) -> Path:
     return Path(folder) / FRAME_PATTERN.format(index)
 
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
 def _atomic_target(path: Path):
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.fchmod(fd, 0o666 & ~_UMASK)     # mkstemp makes 0600; frames are ordinary files
     os.close(fd)
     return Path(tmp)
 

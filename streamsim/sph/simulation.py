@@ -206,3 +206,25 @@ class SPHSimulation:
         self._check_finite(self.state())
         raise NumericalError(f"SPH step {self.steps}: time step {self._dt_host[0]!r} "
                              "(non-finite acceleration or density rate)", step=self.steps)
+
+
+def run_scene(table: dict, path: str, out_dir: str, device: Device | None = None,
+              precision: str = "float32", callback=None) -> dict:
+    """Run the ``[sph]`` table of scene ``path`` to its t_end; for a dam break write
+    ``surge_front.csv`` and ``surge_front.png`` into ``out_dir``. ``callback(sim, diag)``
+    is called every output interval. Returns the final diagnostics and file paths."""
+    import os
+
+    from .surge import write_surge_front
+
+    sim = SPHSimulation.from_dict(table, path, device=device, precision=precision)
+    times, fronts = sim.run(callback=callback)
+    out = {"diagnostics": sim.diagnostics(), "files": []}
+    if sim.config.kind == "dambreak":
+        csv = os.path.join(out_dir, "surge_front.csv")
+        png = os.path.join(out_dir, "surge_front.png")
+        write_surge_front(csv, png, times, fronts, a=sim.config.fluid_size[0],
+                          g=abs(sim.config.gravity[1]) or 9.81,
+                          tank_length=sim.scene.tank_hi[0])
+        out["files"] = [csv, png]
+    return out

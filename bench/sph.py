@@ -1,0 +1,147 @@
+"""WCSPH throughput: the OpenCL passes against the numpy + cKDTree reference, side by side.
+
+    /tmp/venv/bin/python bench/sph.py [--sizes 65536 262144 1048576] [--json out.json]
+
+Problem: the 2D dam break (Martin & Moyce geometry, h = 1.3 dx: about 20 neighbours
+per particle), with dx chosen so fluid + wall particles come closest to each size.
+After an untimed warm-up (kernel builds, first steps) the device and the reference
+start from the same state and are timed in alternating windows (``--repeats`` of
+each, interleaved so machine load hits both alike); each window ends with
+queue.finish(). Reported: medians of the per-step time of the windows, particle-steps
+per second, the ratio, the neighbour-grid share of a device step (grid.update timed
+alone), and the cost per particle-step across sizes. Writes a Markdown table to
+stdout and the numbers as JSON (``--json``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from streamsim.device import get_device                    # noqa: E402
+from streamsim.reference.sph import SPHReference             # noqa: E402
+from streamsim.sph import SPHConfig, SPHSimulation, build_particles   # noqa: E402
+from streamsim.sph.config import MM_A                        # noqa: E402
+
+NUMPY_CKDTREE_MPS = {2**14: 1.0, 2**16: 0.8}   # the issue's figures for this machine
+CYTHON_OPENMP_MPS = 2.0                         # 2D dam break, ~12k particles
+
+
+def config_for(size: int) -> SPHConfig:
+    """The dam break whose particle count (fluid + walls) is closest to ``size``."""
+    best = None
+    res = max(4, int(math.sqrt(size / 2.3)))
+    for r in range(max(4, res - 6), res + 7):
+        cfg = SPHConfig(dx=MM_A / r)
+        n = build_particles(cfg).n
+        if best is None or abs(n - size) < abs(best[1] - size):
+            best = (cfg, n)
+    return best[0]
+
+
+def window(fn, steps: int, finish) -> float:
+    t0 = time.perf_counter()
+    fn(steps)
+    finish()
+    return (time.perf_counter() - t0) / steps
+
+
+def bench_size(size: int, args, device) -> dict:
+    cfg = config_for(size)
+    sim = SPHSimulation(cfg, device=device, precision=args.precision)
+    q = device.queue
+    sim.step(args.warmup)
+    q.finish()
+    s = sim.state()
+    ref = SPHReference(sim.params, s["position"], s["velocity"], s["density"], sim.n_fluid,
+                       euler_every=cfg.verlet_euler_every, velocity_prev=s["velocity_prev"],
+                       density_prev=s["density_prev"], steps=sim.steps, dt=sim.dt)
+    ref.step(1)                                    # builds its first neighbour list
+    i, j = ref._pair_list()
+    r2 = np.sum((ref.position[i, :2] - ref.position[j, :2]) ** 2, axis=1)
+    neighbours = 2.0 * np.count_nonzero(r2 < sim.params.support**2) / ref.n
+
+    dev_t, ref_t, grid_t = [], [], []
+    for _ in range(args.repeats):
+        dev_t.append(window(sim.step, args.steps, q.finish))
+        grid_t.append(window(lambda k: [sim.grid.update(sim.state_) for _ in range(k)],
+                             args.steps, q.finish))
+        ref_t.append(window(ref.step, args.ref_steps, lambda: None))
+    n = sim.n
+    dev, refm, grid = (float(np.median(v)) for v in (dev_t, ref_t, grid_t))
+    return {
+        "size": size, "particles": n, "fluid": sim.n_fluid, "dx": cfg.dx,
+        "neighbours": neighbours, "grid_dims": list(sim.grid.dims),
+        "sort_digit_passes": sim.grid.digit_passes,
+        "device_step_s": dev, "device_steps_s": dev_t,
+        "reference_step_s": refm, "reference_steps_s": ref_t,
+        "grid_update_s": grid, "grid_share": grid / dev,
+        "device_mps": n / dev / 1e6, "reference_mps": n / refm / 1e6,
+        "ratio": refm / dev, "ns_per_particle_step": dev / n * 1e9,
+        "reference_rebuilds": ref.rebuilds,
+    }
+
+
+def markdown(rows: list[dict], info: dict) -> str:
+    out = [f"Device: {info['device']}; {info['cpus']} CPUs; precision {info['precision']}; "
+           f"medians of {info['repeats']} interleaved windows "
+           f"({info['steps']} device / {info['ref_steps']} reference steps each).", "",
+           "| particles | neighbours | device ms/step | grid (sort) ms/step | reference ms/step "
+           "| device M p-steps/s | reference M p-steps/s | ratio | ns/particle-step |",
+           "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        out.append(f"| {r['particles']:,} | {r['neighbours']:.1f} | {r['device_step_s'] * 1e3:.1f} "
+                   f"| {r['grid_update_s'] * 1e3:.1f} ({100 * r['grid_share']:.0f}%) "
+                   f"| {r['reference_step_s'] * 1e3:.1f} | {r['device_mps']:.2f} "
+                   f"| {r['reference_mps']:.2f} | {r['ratio']:.1f}x "
+                   f"| {r['ns_per_particle_step']:.0f} |")
+    ns = [r["ns_per_particle_step"] for r in rows]
+    mean = float(np.mean(ns))
+    out += ["", f"Cost per particle-step: {min(ns):.0f}..{max(ns):.0f} ns, "
+            f"{100 * (min(ns) / mean - 1):+.0f}% / {100 * (max(ns) / mean - 1):+.0f}% of the mean "
+            f"(target within +-30%).",
+            f"Against the issue's Cython+OpenMP figure ({CYTHON_OPENMP_MPS} M p-steps/s): "
+            + ", ".join(f"{r['device_mps'] / CYTHON_OPENMP_MPS:.1f}x at {r['particles']:,}"
+                        for r in rows) + " (target 3x)."]
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[2**16, 2**18, 2**20])
+    ap.add_argument("--steps", type=int, default=10, help="device steps per window")
+    ap.add_argument("--ref-steps", type=int, default=2, help="reference steps per window")
+    ap.add_argument("--repeats", type=int, default=3, help="windows per side")
+    ap.add_argument("--warmup", type=int, default=20, help="untimed device steps first")
+    ap.add_argument("--precision", default="float32", choices=["float32", "float64"])
+    ap.add_argument("--device", default=None, help="device spec (streamsim.device)")
+    ap.add_argument("--json", default=None, help="write the results here")
+    args = ap.parse_args(argv)
+    device = get_device(args.device)
+    info = {"device": device.info.describe(), "cpus": os.cpu_count(),
+            "python": platform.python_version(), "numpy": np.__version__,
+            "precision": args.precision, "repeats": args.repeats, "steps": args.steps,
+            "ref_steps": args.ref_steps, "command": " ".join(sys.argv)}
+    rows = []
+    for size in args.sizes:
+        rows.append(bench_size(size, args, device))
+        print(f"# {size}: {rows[-1]['device_mps']:.2f} vs {rows[-1]['reference_mps']:.2f} "
+              f"M particle-steps/s", file=sys.stderr, flush=True)
+    print(markdown(rows, info))
+    if args.json:
+        with open(args.json + ".tmp", "w") as fh:
+            json.dump({"info": info, "results": rows}, fh, indent=2)
+        os.replace(args.json + ".tmp", args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
