@@ -36,15 +36,19 @@ CYTHON_OPENMP_MPS = 2.0                         # 2D dam break, ~12k particles
 
 
 def config_for(size: int) -> SPHConfig:
-    """The dam break whose particle count (fluid + walls) is closest to ``size``."""
-    best = None
-    res = max(4, int(math.sqrt(size / 2.3)))
-    for r in range(max(4, res - 6), res + 7):
-        cfg = SPHConfig(dx=MM_A / r)
-        n = build_particles(cfg).n
-        if best is None or abs(n - size) < abs(best[1] - size):
-            best = (cfg, n)
-    return best[0]
+    """The dam break whose particle count (fluid + walls) is closest to ``size``
+    (the count grows monotonically with the resolution a/dx: bisect on it)."""
+    def count(res):
+        return build_particles(SPHConfig(dx=MM_A / res)).n
+
+    lo, hi = 4, 8
+    while count(hi) < size:
+        lo, hi = hi, hi * 2
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if count(mid) < size else (lo, mid)
+    res = min((lo, hi), key=lambda r: abs(count(r) - size))
+    return SPHConfig(dx=MM_A / res)
 
 
 def window(fn, steps: int, finish) -> float:
@@ -65,9 +69,7 @@ def bench_size(size: int, args, device) -> dict:
                        euler_every=cfg.verlet_euler_every, velocity_prev=s["velocity_prev"],
                        density_prev=s["density_prev"], steps=sim.steps, dt=sim.dt)
     ref.step(1)                                    # builds its first neighbour list
-    i, j = ref._pair_list()
-    r2 = np.sum((ref.position[i, :2] - ref.position[j, :2]) ** 2, axis=1)
-    neighbours = 2.0 * np.count_nonzero(r2 < sim.params.support**2) / ref.n
+    neighbours = ref.mean_neighbours()
 
     dev_t, ref_t, grid_t = [], [], []
     for _ in range(args.repeats):

@@ -19,11 +19,13 @@
 // * PoCL inserts an implicit barrier into every innermost loop whose trip count
 //   is the same for all work-items, in kernels that already have barriers. The
 //   work-item loop then runs *inside* our j loop and every accumulator goes
-//   through memory on every iteration (3x slower). NBODY_PRIVATE_COUNT makes the
-//   trip count depend, vacuously, on the local id, so the loop stays ours.
-// * Built-in functions (sqrt, rsqrt, fma, vload16, ...) are calls into a
-//   library compiled for another target-feature set, which LLVM refuses to
-//   inline; a call in the inner loop spills every vector register. The hot loop
+//   through memory on every iteration (2-5x slower here). NBODY_PRIVATE_COUNT
+//   makes the trip count depend, vacuously, on the local id, so the loop stays ours.
+// * Built-in functions (sqrt, rsqrt, fma, vload16, ...) are calls: the PyPI
+//   PoCL's builtin library is compiled for skylake-avx512, the kernel for the
+//   host CPU (rocketlake here), whose feature list lacks one of the library's
+//   (clwb), so LLVM refuses to inline them; a call in the inner loop spills
+//   every vector register (the SysV ABI saves none). The hot loop
 //   therefore uses only operators: vector loads through __local vec pointers,
 //   a*b+c contracted to FMA by the FP_CONTRACT pragma below, and on x86 with
 //   AVX-512 the rsqrt14 instruction through its clang builtin.
@@ -109,7 +111,8 @@ typedef NBODY_CAT(int, VW) ivec;
 // portable path measures 2.4 / 1.5 ulp.
 //
 // FAST_MATH: the estimate alone (AVX-512: rsqrt14, relative error of r^-3 up
-// to 3 * 2^-14 ~ 2e-4; elsewhere native_rsqrt). Only when a scene asks.
+// to 3 * 2^-14 ~ 2e-4; elsewhere native_rsqrt). Only on request
+// (streamsim.nbody: fast_math=True), never by default.
 #ifdef NBODY_AVX512
 inline vec nbody_rsqrt14(vec r2) {
 #ifdef REAL_IS_DOUBLE

@@ -23,7 +23,7 @@ _memo: dict[tuple, cl.Program] = {}
 build_log: list[tuple[str, float]] = []  # (pass name, seconds) for each real build in this process
 
 
-def _format_define(key: str, value) -> str:
+def format_define(key: str, value) -> str:
     if value is None or value is True:
         return f"-D{key}"
     if isinstance(value, float):
@@ -46,7 +46,7 @@ def build_options(defines: Mapping[str, object] | None, precision: str) -> list[
     for key, value in sorted((defines or {}).items()):
         if value is False:
             continue
-        opts.append(_format_define(key, value))
+        opts.append(format_define(key, value))
     return opts
 
 

@@ -61,6 +61,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_plan(args) -> int:
+    from .build import format_define
     from .engine import Simulation
     from .runner import RunOptions, apply_overrides
     from .scene import load_scene, resolve_scene
@@ -76,10 +77,15 @@ def cmd_plan(args) -> int:
         return 0
     print(f"{plan['scene']}: {plan['particles']} particles, {plan['precision']}, "
           f"integrator {plan['integrator']}")
+    if plan.get("prologue"):
+        print(f"once after loading: {', '.join(plan['prologue'])}")
     print("passes per step:")
     for p in plan["passes"]:
-        defines = " ".join(f"-D{k}" + ("" if v is None else f"={v}") for k, v in
-                           p.get("defines", {}).items())
+        if "reads" not in p:                   # the render pass: not a stream pass over state
+            print(f"  {p['pass']}: every {p['every']} steps")
+            continue
+        defines = " ".join(format_define(k, v) for k, v in p.get("defines", {}).items()
+                           if v is not False)
         rw = (f"reads {','.join(p.get('reads', []) + p.get('reads_constant', []) + p.get('reads_scratch', [])) or '-'}"
               f"; writes {','.join(p.get('writes', []) + p.get('writes_scratch', [])) or '-'}")
         extra = f", {p['bytes_per_particle']} B/particle" if "bytes_per_particle" in p else ""

@@ -29,7 +29,7 @@ from .errors import SceneError
 from .passes.base import Pass, StepUniforms
 from .reference import nbody as reference
 
-LOCAL_SIZE = 128        # measured best on PoCL / 2-core AVX-512 (bench/nbody.py); any works
+LOCAL_SIZE = 128        # 64-256 measure alike on PoCL (2-core AVX-512); any size is correct
 MOMENT_ROWS = 256       # partial-sum rows of nbody_moments (summed on the host)
 NMOMENTS = 12
 
@@ -41,8 +41,8 @@ def _check_softening(eps: float, precision: str) -> None:
     if not math.isfinite(eps) or eps < 0:
         raise SceneError(f"nbody softening must be finite and >= 0, got {eps!r}")
     if eps > 0:
-        big = np.finfo(np.float32 if precision == "float32" else np.float64).max
-        if eps ** -3.0 >= float(big):
+        big = float(np.finfo(np.float32 if precision == "float32" else np.float64).max)
+        if eps <= big ** (-1.0 / 3.0):
             raise SceneError(f"nbody softening {eps!r} is too small for {precision} "
                              f"(eps^-3 overflows); use 0 or a larger value")
 

@@ -93,7 +93,7 @@ def test_single_bounce_restitution_and_friction():
     np.testing.assert_allclose(sim.velocity, [[1.5, 0.6, 0.375]], atol=1e-15)
 
 
-@pytest.mark.parametrize("chunk,dense", [(7, 0.4), (1000, 2.0), (333, 0.0)])
+@pytest.mark.parametrize("chunk,dense", [(7, 0.25), (1000, 2.0), (333, 0.0)])
 def test_result_does_not_depend_on_chunk_or_path(monkeypatch, chunk, dense):
     def run(chunk, dense):
         monkeypatch.setattr(fountain, "_DENSE_FRACTION", dense)
@@ -104,7 +104,7 @@ def test_result_does_not_depend_on_chunk_or_path(monkeypatch, chunk, dense):
         sim.step(400)
         return sim.position, sim.velocity
 
-    ref = run(800, 0.4)
+    ref = run(800, 0.25)
     got = run(chunk, dense)
     # Elementwise ufuncs only, same expression in both response paths: bit-identical.
     np.testing.assert_array_equal(got[0], ref[0])

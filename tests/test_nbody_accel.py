@@ -287,3 +287,5 @@ def test_softening_too_small_for_float32(device):
     with pytest.raises(SceneError):
         p.build(device.context, "float32")
     p.build(device.context, "float64")              # fine in double
+    with pytest.raises(SceneError):                 # and 1e-200 too small even there
+        NBodyAccelerate(G=1.0, eps=1e-200).build(device.context, "float64")

@@ -67,11 +67,11 @@ __all__ = ["FountainEmitter", "NumpyFountain"]
 
 # Fraction of the particles above which a plane's response switches from
 # gather/update/scatter of the hit rows to masked arithmetic over all rows:
-# the masked path costs about ten strided whole-array passes whatever the hit
-# count, gather/scatter about 100 ns per hit; they cross near half (measured
-# with 2^20 particles on the 2-core benchmark machine, resting layers of 2%
-# to 100%).
-_DENSE_FRACTION = 0.4
+# the masked path costs about a dozen whole-array passes (half of them strided
+# columns, ~1 ns per element) whatever the hit count, gather/scatter about
+# 100 ns per hit; they cross between 20% and 30% (measured with 2^20 particles
+# on the 2-core benchmark machine, resting layers of 5% to 50%).
+_DENSE_FRACTION = 0.25
 
 
 def _phi1(z: float) -> float:

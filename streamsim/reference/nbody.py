@@ -43,34 +43,39 @@ def _rows(kind: str, xt: np.ndarray, m: np.ndarray, eps2: float, i0: int, i1: in
     for bodies i0:i1 against all bodies, in blocks of ``block_j`` columns."""
     n = xt.shape[1]
     bi = i1 - i0
-    xi = xt[:, i0:i1, None]                                  # (3, bi, 1)
-    d_buf = np.empty(3 * bi * block_j)
-    r2_buf = np.empty(bi * block_j)
-    w_buf = np.empty(bi * block_j)
-    acc = np.zeros((bi, 3)) if kind == "a" else np.zeros(bi)
+    xi = [xt[k, i0:i1, None] for k in range(3)]              # (bi, 1) columns
+    bufs = np.empty((6, bi * block_j))                       # dx, dy, dz, r2, w, tmp
+    acc = np.zeros((3, bi)) if kind == "a" else np.zeros(bi)
     for j0 in range(0, n, block_j):
         j1 = min(n, j0 + block_j)
         bj = j1 - j0
-        d = d_buf[:3 * bi * bj].reshape(3, bi, bj)
-        r2 = r2_buf[:bi * bj].reshape(bi, bj)
-        w = w_buf[:bi * bj].reshape(bi, bj)
-        np.subtract(xt[:, None, j0:j1], xi, out=d)           # x_j - x_i
-        np.einsum("kij,kij->ij", d, d, out=r2)
+        dx, dy, dz, r2, w, tmp = (b[:bi * bj].reshape(bi, bj) for b in bufs)
+        d = (dx, dy, dz)
+        for k in range(3):
+            np.subtract(xt[k, None, j0:j1], xi[k], out=d[k])  # x_j - x_i
+        np.multiply(dx, dx, out=r2)
+        np.multiply(dy, dy, out=tmp)
+        r2 += tmp
+        np.multiply(dz, dz, out=tmp)
+        r2 += tmp
         r2 += eps2
         np.sqrt(r2, out=w)
         if kind == "a":
             w *= r2                                          # r^3
-            # m_j / r^3; where r = 0 (self term at eps = 0) w stays 0
+        if eps2 > 0:
+            np.divide(m[None, j0:j1], w, out=w)              # m_j / r^3 or m_j / r
+        else:                                                # r = 0 (self term) adds 0
             np.divide(m[None, j0:j1], w, out=w, where=w > 0)
-            acc += np.einsum("ij,kij->ik", w, d)
+        if kind == "a":
+            for k in range(3):
+                acc[k] += np.vecdot(w, d[k])
         else:
-            np.divide(m[None, j0:j1], w, out=w, where=w > 0)
             lo, hi = max(i0, j0), min(i1, j1)                # j == i lies in this block
             if lo < hi:
                 k = np.arange(lo, hi)
                 w[k - i0, k - j0] = 0.0
             acc += w.sum(axis=1)
-    return acc
+    return acc.T if kind == "a" else acc
 
 
 def _blocked(kind: str, position, mass, eps: float, block_i: int, block_j: int,
