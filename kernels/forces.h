@@ -13,6 +13,9 @@ inline real3 accel_position(real3 x, __constant real *P) {
 #ifdef HAS_GRAVITY
     a += PARAM3(P, P_GRAVITY);                                   // a = g
 #endif
+#ifdef HAS_SPRING
+    a -= P[P_SPRING + 3] * (x - PARAM3(P, P_SPRING));            // a -= k (x - anchor)
+#endif
 #if N_ATTRACTORS > 0
     for (int k = 0; k < N_ATTRACTORS; ++k) {                     // a += GM d / (|d|^2 + eps^2)^(3/2)
         const int o = P_ATTRACTORS + 5 * k;

@@ -1,9 +1,9 @@
 // grid.h: the uniform neighbour grid shared by grid_assign and every gather pass.
 //
-// NeighbourGrid (streamsim/grid.py) compiles these passes with
-//   GRID_NX, GRID_NY, GRID_NZ   cells per axis (GRID_NZ = 1 in 2D)
-// and passes the grid's origin and inverse cell size as kernel arguments
-// (GRID_ARGS), so one build serves every grid of the same shape.
+// NeighbourGrid (streamsim/grid.py) compiles these passes with GRID_DIM (2 or 3:
+// in 2D the z loop and z cell are compiled out) and passes the grid's origin,
+// inverse cell size and cells per axis as kernel arguments (GRID_ARGS), so one
+// build serves every grid.
 //
 // Cell coordinates use floor(), not truncation: (int)(-0.5f) is 0 but the
 // point lies in cell -1. A hash grid that truncates puts x = -0.5 and
@@ -25,11 +25,17 @@
 
 #include "common.h"
 
-#define GRID_NCELLS ((uint)GRID_NX * (uint)GRID_NY * (uint)GRID_NZ)
-
 // Kernel parameters every grid pass takes, in this order (NeighbourGrid.arguments()).
 #define GRID_ARGS const real grid_ox, const real grid_oy, const real grid_oz, \
-                  const real grid_inv_cell, __global const uint *restrict cell_start
+                  const real grid_inv_cell, const int grid_nx, const int grid_ny, \
+                  const int grid_nz, __global const uint *restrict cell_start
+#define GRID_NX grid_nx
+#define GRID_NY grid_ny
+#if GRID_DIM == 2
+#define GRID_NZ 1
+#else
+#define GRID_NZ grid_nz
+#endif
 
 inline int grid_axis(const real x, const real origin, const real inv_cell, const int cells) {
     real c = floor((x - origin) * inv_cell);          // floor: correct below the origin
@@ -40,7 +46,7 @@ inline int grid_axis(const real x, const real origin, const real inv_cell, const
 // The (clamped) cell of point p: x, y, z cell coordinates.
 #define GRID_CELL(p) ((int3)(grid_axis((p).x, grid_ox, grid_inv_cell, GRID_NX), \
                              grid_axis((p).y, grid_oy, grid_inv_cell, GRID_NY), \
-                             GRID_NZ == 1 ? 0 : grid_axis((p).z, grid_oz, grid_inv_cell, GRID_NZ)))
+                             GRID_DIM == 2 ? 0 : grid_axis((p).z, grid_oz, grid_inv_cell, GRID_NZ)))
 
 #define GRID_KEY(c) ((uint)(c).x + (uint)GRID_NX * ((uint)(c).y + (uint)GRID_NY * (uint)(c).z))
 

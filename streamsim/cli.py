@@ -43,7 +43,8 @@ def cmd_run(args) -> int:
         inject = (int(step), int(index or 0))
     opts = RunOptions(steps=args.steps, dt=args.dt, backend=args.backend, precision=args.precision,
                       device=args.device, seed=args.seed, render=args.render, video=args.video,
-                      width=args.width, height=args.height, inject_nan=inject)
+                      width=args.width, height=args.height, inject_nan=inject,
+                      allow_unstable=args.allow_unstable)
     if args.resume:
         out = Path(args.resume)
     else:
@@ -67,8 +68,12 @@ def cmd_plan(args) -> int:
     from .scene import load_scene, resolve_scene
     scene = apply_overrides(load_scene(resolve_scene(args.scene)),
                             RunOptions(precision=args.precision))
-    sim = Simulation(scene, backend=args.backend, precision=args.precision, device=args.device)
-    plan = sim.describe_plan()
+    if scene.sph is not None:
+        from .sph.job import describe_sph
+        plan = describe_sph(scene, args.device, args.precision)
+    else:
+        sim = Simulation(scene, backend=args.backend, precision=args.precision, device=args.device)
+        plan = sim.describe_plan()
     if args.render:
         plan["passes"].append({"pass": "render (ModernGL, headless EGL)", "every": (
             scene.render.every if scene.render else 10)})
@@ -96,7 +101,8 @@ def cmd_plan(args) -> int:
     for b in plan["buffers"]:
         print(f"  {b['name']}: {b['components']} x {b['dtype']}, {b['role']}, "
               f"{b['bytes'] / 2**20:.2f} MiB")
-    print(f"bytes moved per particle per step: {plan['bytes_per_particle_step']}")
+    if plan["bytes_per_particle_step"] is not None:
+        print(f"bytes moved per particle per step: {plan['bytes_per_particle_step']}")
     for note in plan["notes"]:
         print(f"note: {note}")
     return 0
@@ -158,6 +164,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--height", type=int, help="frame height in pixels")
     p.add_argument("--inject-nan", metavar="STEP[:INDEX]",
                    help="testing aid: overwrite one particle's position with NaN after STEP")
+    p.add_argument("--allow-unstable", action="store_true",
+                   help="run even if the pre-run dt check finds the step unstable (it warns)")
     _add_common(p)
     p.set_defaults(func=cmd_run)
 

@@ -34,7 +34,6 @@ from dataclasses import dataclass
 import numpy as np
 import pyopencl as cl
 
-from .build import build_pass
 from .errors import SceneError
 from .passes.base import Pass, StepUniforms, global_size
 
@@ -74,7 +73,8 @@ class NeighbourGrid:
             raise SceneError(f"grid cell size must be > 0, got {cell_size!r}")
         ncells = dims[0] * dims[1] * dims[2]
         if ncells + 1 > MAX_CELLS:
-            raise SceneError(f"grid has {ncells} cells, more than {MAX_CELLS - 1}; use larger cells")
+            raise SceneError(f"grid has {ncells} cells, more than {MAX_CELLS - 1}; "
+                             "use larger cells")
         self.context, self.queue, self.precision = context, queue, precision
         self.origin = tuple(float(o) for o in origin) + (0.0,) * (3 - len(tuple(origin)))
         self.cell_size = float(cell_size)
@@ -107,13 +107,15 @@ class NeighbourGrid:
 
     # --- what gather passes need ------------------------------------------------
     def defines(self) -> dict:
-        return {"GRID_NX": self.dims[0], "GRID_NY": self.dims[1], "GRID_NZ": self.dims[2]}
+        return {"GRID_DIM": self.dim}
 
     def arguments(self) -> list:
         """Kernel arguments matching GRID_ARGS in kernels/grid.h (valid after update)."""
         r = self.real
+        i = np.int32
         return [r(self.origin[0]), r(self.origin[1]), r(self.origin[2]),
-                r(1.0 / self.cell_size), self.cell_start]
+                r(1.0 / self.cell_size), i(self.dims[0]), i(self.dims[1]), i(self.dims[2]),
+                self.cell_start]
 
     # --- host-side mirror (tests, diagnostics, reference) -------------------------
     def cells_of(self, positions: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .scene import (Attractor, Box, Gravity, LinearDrag, Plane, QuadraticDrag, Scene, Sphere,
-                    Vortex)
+                    Spring, Vortex)
 
 
 def unit(v) -> np.ndarray:
@@ -63,6 +63,13 @@ def local_physics(scene: Scene, integrator=None) -> LocalPhysics:
     if any(isinstance(f, Gravity) for f in forces) and np.any(g != 0):
         lp.defines["HAS_GRAVITY"] = None
         lp.block("GRAVITY", g)
+    springs = [f for f in forces if isinstance(f, Spring) and f.k != 0]
+    if springs:
+        # sum_i -k_i (x - c_i) = -K (x - C), K = sum k_i, C = sum k_i c_i / K (float64 here)
+        k_total = sum(f.k for f in springs)
+        anchor = sum(f.k * np.asarray(f.anchor, float) for f in springs) / k_total
+        lp.defines["HAS_SPRING"] = None
+        lp.block("SPRING", [*anchor, k_total])
     k1 = sum(f.k for f in forces if isinstance(f, LinearDrag))
     if k1 > 0:
         lp.defines["HAS_LINEAR_DRAG"] = None

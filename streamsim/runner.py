@@ -24,6 +24,7 @@ from .engine import Simulation
 from .errors import NumericalError, SceneError
 from .outputs import read_csv, read_json, read_npz, write_csv, write_json, write_npz
 from .scene import Scene, load_scene, scene_from_dict
+from .stability import check_scene_dt
 
 SNAPSHOT_DIR = "snapshots"
 
@@ -41,17 +42,18 @@ class RunOptions:
     width: int | None = None
     height: int | None = None
     inject_nan: tuple[int, int] | None = None   # (step, particle): a test aid, see docs/SCENES.md
+    allow_unstable: bool = False                # the pre-run dt check warns instead of refusing
 
 
 def apply_overrides(scene: Scene, opts: RunOptions) -> Scene:
     changes = {}
-    if opts.dt is not None:
+    if opts.dt is not None and scene.time is not None:
         if not opts.dt > 0:
             raise SceneError(f"--dt: must be > 0, got {opts.dt}")
         changes["time"] = dataclasses.replace(scene.time, dt=opts.dt)
-    if opts.steps is not None:
-        if opts.steps < 0:
-            raise SceneError(f"--steps: must be >= 0, got {opts.steps}")
+    if opts.steps is not None and opts.steps < 0:
+        raise SceneError(f"--steps: must be >= 0, got {opts.steps}")
+    if opts.steps is not None and scene.time is not None:
         t = changes.get("time", scene.time)
         changes["time"] = dataclasses.replace(t, steps=opts.steps)
     if opts.seed is not None:
@@ -257,10 +259,20 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
     else:
         src = Path(scene_path)
         scene = apply_overrides(load_scene(src), opts)
+    # The pre-run dt check (streamsim/stability.py): an unstable step is refused (exit 2)
+    # with the dt to use, before anything is built or written; --allow-unstable warns instead.
+    for warning in check_scene_dt(scene, strict=not opts.allow_unstable):
+        log(f"warning: {warning}")
+    if not resume:
         out.mkdir(parents=True, exist_ok=True)
         from .outputs import atomic_write_text
         atomic_write_text(out / "scene.toml", src.read_text())
     run = Run(scene, out, opts, quiet=quiet, log=log)
+    if scene.sph is not None:
+        from .sph.job import run_sph
+        if opts.render or opts.video:
+            raise SceneError(f"{scene.path}: --render: SPH scenes are not rendered yet")
+        return run_sph(run, resume, library_versions())
     run.build()
     renderer = None
     if opts.render or opts.video:     # before anything is written: a missing EGL leaves no debris

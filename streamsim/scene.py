@@ -63,8 +63,21 @@ class Vortex:
     core: float = meta(0.5, doc="core radius (regularises the axis)", unit="m", check=gt(0.0))
 
 
+@dataclass(frozen=True, kw_only=True)
+class Spring:
+    """Linear spring to a fixed anchor (a harmonic oscillator): a = -k (x - anchor).
+
+    Angular frequency w = sqrt(k); the pre-run dt check compares w dt with the
+    integrator's stability limit (streamsim/stability.py). Several springs add
+    up to one: k = sum k_i, anchor = sum k_i anchor_i / k.
+    """
+    type: str = meta("spring", doc="force type")
+    anchor: Vec3 = meta((0.0, 0.0, 0.0), doc="anchor point", unit="m")
+    k: float = meta(doc="stiffness per unit mass (w^2)", unit="1/s^2", check=ge(0.0))
+
+
 FORCE_TYPES = {c.__dataclass_fields__["type"].default: c
-               for c in (Gravity, LinearDrag, QuadraticDrag, Attractor, Vortex)}
+               for c in (Gravity, LinearDrag, QuadraticDrag, Attractor, Vortex, Spring)}
 
 
 # --- boundaries ----------------------------------------------------------------
@@ -224,7 +237,7 @@ class Scene:
     fuse: bool
     compensated: bool
     particles: Particles
-    time: Time
+    time: Time | None          # None for SPH, which chooses its own time step
     forces: tuple
     boundaries: tuple
     emitter: Emitter | None
@@ -297,8 +310,8 @@ def scene_from_dict(data: dict, path: str = "<scene>") -> Scene:
                 sections[key] = parse(cls, data[key], key)
             elif key in ("particles", "output"):
                 sections[key] = parse(cls, {}, key)
-            elif key == "time":
-                raise SceneError("time.dt: is required")
+            elif key == "time" and data.get("sph") is None:
+                raise SceneError("time.dt: is required")   # SPH chooses its own dt
             else:
                 sections[key] = None
         lists = {key: _parse_list(data.get(key, []), types, key) for key, types in LISTS.items()}
@@ -308,6 +321,12 @@ def scene_from_dict(data: dict, path: str = "<scene>") -> Scene:
             if value is not None and not isinstance(value, dict):
                 raise SceneError(f"{key}: must be a table, got {value!r}")
             raw[key] = value
+        if raw["sph"] is not None:                 # validated at load, like every other table
+            from .sph.config import SPHConfig
+            try:
+                SPHConfig.from_table(raw["sph"], "")
+            except SceneError as exc:
+                raise SceneError(str(exc).removeprefix(": ")) from None
         particles = sections["particles"]
         if not particles.layout:
             layout = "emitter" if sections["emitter"] else ("file" if particles.file else "random_box")

@@ -47,6 +47,31 @@ dt <= 0.25 h / c, 0.125 h^2 / nu, 0.25 sqrt(h / |a|)).
 ``check_dt`` combines them: a step that is certainly unstable raises
 SceneError naming the suggested dt; one that is close to a limit or only
 inaccurate yields warnings the engine prints.
+
+``check_scene_dt(scene)`` is the pre-run check of ``streamsim run``
+(streamsim/runner.py calls it before anything is built): it derives the
+frequencies from the scene and calls ``check_dt``. What it reads:
+
+* springs: w^2 = sum k; attractors with softening eps > 0: the core frequency
+  w0^2 = GM / eps^3 (the largest over attractors, added to the springs' w^2:
+  the stiffness at the worst point); an attractor with eps = 0 only warns;
+* linear drag: the summed rate k (quadratic drag and vortices are not checked);
+* ``[nbody]``: stability of a bound pair through each other's softened core,
+  w0 = sqrt(G (m_i + m_j) / eps^3) with the largest pair mass (``check_dt``'s
+  nbody term, which also warns above 0.2 / w0); accuracy: a warning when dt
+  exceeds the softening crossing time eps / sqrt(G M / R) with the total mass
+  M (generator ``total_mass``, ``m1 + m2``, or count x mass) and the system
+  radius R (Plummer scale, layout radius). The total mass does not enter the
+  refusal: sqrt(G M / eps^3) assumes all of it within eps (a cold collapse),
+  which refused every bundled N-body scene. A two-body ``kepler`` generator
+  checks its pericentre frequency sqrt(G M / r_p^3) instead (its closest
+  approach is known), without the no-softening warning;
+* ``[sph]``: the SPH driver (streamsim/sph) picks its own step on the device
+  every step (CFL, viscous and force limits), so ``time.dt`` does not apply;
+  what is fixed before the run is the Courant factor: ``sph.cfl`` h / c0 (the
+  first step) above twice the CFL limit 0.25 h / c0 of Morris et al. (1997)
+  is refused, above it warned;
+* explicit Euler: the growth over ``time.steps`` (so ``--steps`` matters).
 """
 from __future__ import annotations
 
@@ -57,9 +82,12 @@ import numpy as np
 
 from .errors import SceneError
 from .integrators import INTEGRATORS, Integrator
+from .scene import Attractor, LinearDrag, Spring
 
 __all__ = [
     "check_dt",
+    "check_scene_dt",
+    "scene_omega",
     "drag_limit",
     "euler_growth_dt",
     "growth_per_step",
@@ -340,3 +368,122 @@ def check_dt(dt: float, integrator: str | Integrator, *, omega: float | None = N
             raise SceneError(message)
         warnings.insert(0, message)
     return warnings
+
+
+# --- the pre-run check of a scene ------------------------------------------------------
+def scene_omega(scene) -> tuple[float, list[str], list[str]]:
+    """(w, sources, warnings): the largest angular frequency of the scene's linear
+    restoring forces (springs, softened attractor cores), the terms it came from, and
+    warnings for terms that have no finite frequency (unsoftened attractors)."""
+    sources, warnings = [], []
+    w2 = 0.0
+    k_spring = sum(f.k for f in scene.forces if isinstance(f, Spring))
+    if k_spring > 0:
+        w2 += k_spring
+        sources.append(f"springs k = {k_spring:g}")
+    core = 0.0
+    for i, f in enumerate(scene.forces):
+        if not isinstance(f, Attractor) or f.strength <= 0:
+            continue
+        if f.softening == 0:
+            warnings.append(f"forces[{i}] (attractor) has softening 0: near its centre the "
+                            "force is unbounded and no dt resolves a close pass")
+            continue
+        w0 = softening_omega(f.softening, 1.0, f.strength)
+        if w0 * w0 > core:
+            core = w0 * w0
+            label = f"forces[{i}] attractor core sqrt(GM/eps^3) = {w0:.4g}"
+    if core > 0:
+        w2 += core
+        sources.append(label)
+    return math.sqrt(w2), sources, warnings
+
+
+def _nbody_masses(scene) -> tuple[float, float, float | None]:
+    """(total mass, largest pair mass m_i + m_j, system radius or None) of an N-body scene,
+    from its generator or its particle layout (a file layout's own masses are not read:
+    count x particles.mass stands in for them)."""
+    gen = scene.generator or {}
+    kind = gen.get("type")
+    p = scene.particles
+    if kind == "kepler":
+        m1, m2 = float(gen.get("m1", 0.6)), float(gen.get("m2", 0.4))
+        return m1 + m2, m1 + m2, float(gen.get("a", 1.0))
+    if kind in ("plummer", "galaxies"):
+        from .nbody_plan import HENON_PLUMMER_SCALE
+        total = float(gen.get("total_mass", 1.0))
+        return total, 2 * total / max(p.count, 2), float(gen.get("scale", HENON_PLUMMER_SCALE))
+    radius = None
+    if p.layout in ("random_sphere", "disc"):
+        radius = p.radius
+    elif p.layout in ("random_box", "lattice"):
+        radius = 0.5 * math.dist(p.min, p.max)
+    return p.count * p.mass, 2 * p.mass, radius or None
+
+
+def _sph_check(scene, strict: bool) -> list[str]:
+    from .sph.config import SPHConfig, SPHParameters
+    cfg = SPHConfig.from_table(scene.sph, scene.path)
+    p = SPHParameters.from_config(cfg)
+    limit = sph_dt_terms(p.h, p.c0)["cfl"]           # 0.25 h / c0, Morris et al. (1997)
+    first = min(cfg.cfl * p.h / p.c0, p.dt_cap)
+    text = (f"sph.cfl = {cfg.cfl:g}: the first SPH step {first:.3g} s is {first / limit:.3g} "
+            f"times the CFL limit 0.25 h/c0 = {limit:.3g} s (Morris et al. 1997)")
+    if first > 2 * limit:
+        message = f"{text}; use sph.cfl <= 0.25"
+        if strict:
+            raise SceneError(message)
+        return [message]
+    return [text] if first > limit else []
+
+
+def check_scene_dt(scene, strict: bool = True) -> list[str]:
+    """The pre-run dt check of a scene (see the module docstring for what it reads).
+
+    Returns warnings (for the runner's log); an unstable configuration raises
+    SceneError naming ``time.dt`` and the suggested dt, or with ``strict=False``
+    (``streamsim run --allow-unstable``) becomes the first warning."""
+    where = f"{scene.path}: " if scene.path else ""
+    if scene.sph is not None:
+        try:
+            return _sph_check(scene, strict)
+        except SceneError as exc:
+            raise SceneError(f"{where}{exc} (--allow-unstable runs it anyway)") from None
+    omega, sources, warnings = scene_omega(scene)
+    drag = sum(f.k for f in scene.forces if isinstance(f, LinearDrag))
+    nbody = None
+    if scene.nbody is not None:
+        nb = scene.nbody
+        total, pair, radius = _nbody_masses(scene)
+        gen = scene.generator or {}
+        if gen.get("type") == "kepler":
+            # the closest approach is known: the pericentre frequency stands in for the core
+            rp = float(gen.get("a", 1.0)) * (1.0 - float(gen.get("e", 0.5)))
+            wp = math.sqrt(nb.G * total / rp ** 3)
+            omega = math.sqrt(omega * omega + wp * wp)
+            sources.append(f"Kepler pericentre sqrt(G M / r_p^3) = {wp:.4g}")
+        if nb.softening > 0 or gen.get("type") != "kepler":
+            # stability: a bound pair passing through each other's softened core
+            # oscillates at sqrt(G (m_i + m_j) / eps^3)
+            nbody = {"eps": nb.softening, "G": nb.G, "mass": pair}
+        if nb.softening > 0 and radius:
+            # accuracy: the softening crossing time at the system's speed sqrt(G M / R)
+            crossing = nb.softening / math.sqrt(nb.G * total / radius)
+            if scene.time.dt > crossing:
+                warnings.append(f"time.dt = {scene.time.dt:g} exceeds the softening crossing "
+                                f"time eps / sqrt(G M / R) = {crossing:.3g} (M = {total:g}, "
+                                f"R = {radius:.3g}): a particle moves more than eps per step")
+    try:
+        found = check_dt(scene.time.dt, scene.integrator, omega=omega or None, drag=drag or None,
+                         steps=scene.time.steps, nbody=nbody, strict=True)
+    except SceneError as exc:
+        message = f"{where}{exc}"
+        if sources:
+            message += f" [w from {', '.join(sources)}]"
+        if strict:
+            raise SceneError(f"{message} (--allow-unstable runs it anyway)") from None
+        found = [f"unstable, running anyway (--allow-unstable): {message}"] + check_dt(
+            scene.time.dt, scene.integrator, omega=omega or None, drag=drag or None,
+            steps=scene.time.steps, nbody=nbody, strict=False)[1:]
+    unstable = [w for w in found if w.startswith("unstable, running anyway")]
+    return unstable + warnings + [w for w in found if w not in unstable]

@@ -16,6 +16,8 @@ FEATURES = {
     "attractors": {"forces": [{"type": "attractor", "position": [0.3, 1.0, 0.0], "strength": 2.0,
                                "softening": 0.2},
                               {"type": "vortex", "strength": 0.5, "core": 0.3}]},
+    "spring": {"forces": [{"type": "spring", "anchor": [0.2, 1.0, -0.1], "k": 4.0},
+                          {"type": "spring", "anchor": [0.0, 0.5, 0.3], "k": 2.5}]},
     "boundaries": {"forces": [{"type": "gravity"}],
                    "boundaries": [{"type": "plane", "normal": [0, 1, 0], "restitution": 0.5,
                                    "friction": 0.1},

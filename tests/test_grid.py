@@ -210,7 +210,8 @@ def test_bitwise_deterministic_across_runs_and_work_group_sizes(device):
             grid.update(st)
         tab = grid.download()
         outputs.append([tab["sorted_keys"], tab["permutation"], tab["cell_start"]]
-                       + [st.download(k).view(np.uint8) for k in ("position", "velocity", "tag", "id")])
+                       + [st.download(k).view(np.uint8)
+                          for k in ("position", "velocity", "tag", "id")])
     for other in outputs[1:]:
         for x, y in zip(outputs[0], other):
             assert np.array_equal(x, y)

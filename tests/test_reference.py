@@ -27,11 +27,12 @@ CASES = [
     (("drag",), "leapfrog"),
     (("attractors",), "rk4"),
     (("attractors",), "yoshida4"),
+    (("spring",), "leapfrog"),
     (("boundaries",), "leapfrog"),
     (("emitter",), "euler"),
     (("emitter", "drag"), "leapfrog"),
 ]
-NO_TRANSCENDENTALS = {("gravity",), ("attractors",), ("boundaries",)}
+NO_TRANSCENDENTALS = {("gravity",), ("attractors",), ("boundaries",), ("spring",)}
 STEPS = 20
 
 

@@ -19,6 +19,7 @@ import re
 import tomllib
 
 import numpy as np
+import pyopencl as cl
 import pytest
 
 from streamsim.errors import NumericalError, SceneError
@@ -287,3 +288,46 @@ def test_write_surge_front(tmp_path):
     assert T == pytest.approx(0.15 * math.sqrt(2 * 9.81 / A), rel=1e-5)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["surge_front.csv", "surge_front.png"]
+
+
+# --- the stream rule for the SPH passes -------------------------------------------------------
+def _bytes(queue, buf):
+    host = np.empty(buf.size, dtype=np.uint8)
+    cl.enqueue_copy(queue, host, buf)
+    return host
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_sph_passes_follow_the_stream_rule(device, precision):
+    """Outputs pre-filled with all-ones (a NaN no arithmetic makes) are all
+    overwritten; every input buffer is bit-identical afterwards."""
+    from streamsim.passes.base import StepUniforms
+    sim = SPHSimulation(dambreak(res=8), device=device, precision=precision)
+    sim.step(12)
+    st, q = sim.state_, device.queue
+    sim.summation_density()                       # builds the plain-summation pass
+    density = sim._summation[False]
+    sim.grid.update(st)
+    u = StepUniforms(sim.dt, sim.time, sim.steps)
+    for p in (sim.pack, sim.forces, *sim.reduce, sim.integrate, sim.shepard, density):
+        p.arguments(st, u)                        # creates its scratch buffers
+        outputs = [st.dst(a) for a in p.writes] + [st.scratch[s] for s in p.writes_scratch
+                                                   if s in st.scratch]
+        if p is sim.reduce[1]:
+            outputs = [st.scratch["dt"]]
+        inputs = ([st.src(a) for a in st.pairs] + list(st.constants.values())
+                  + [st.scratch[s] for s in p.reads_scratch] + [sim.grid.cell_start])
+        inputs = [b for b in inputs if all(b.int_ptr != o.int_ptr for o in outputs)]
+        before = [_bytes(q, b) for b in inputs]
+        for o in outputs:
+            cl.enqueue_fill_buffer(q, o, np.uint8(0xFF), 0, o.size)
+        p.enqueue(q, st, u)
+        q.finish()
+        for b, was in zip(inputs, before):
+            assert np.array_equal(_bytes(q, b), was), f"{p.name} changed an input"
+        for o in outputs:
+            used = o.size
+            if p is sim.reduce[0]:
+                used = p.partials(st.n) * np.dtype(p.real).itemsize
+            assert not np.any(np.all(_bytes(q, o)[:used].reshape(-1, 4) == 0xFF, axis=1)), \
+                f"{p.name} left an output element unwritten"

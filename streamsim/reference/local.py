@@ -42,6 +42,9 @@ class LocalReference:
         a = np.zeros_like(x)
         if "HAS_GRAVITY" in d:
             a += p3(P, d["P_GRAVITY"])
+        if "HAS_SPRING" in d:
+            o = d["P_SPRING"]
+            a -= P[o + 3] * (x - p3(P, o))
         for k in range(d.get("N_ATTRACTORS", 0)):
             o = d["P_ATTRACTORS"] + 5 * k
             dv = p3(P, o) - x

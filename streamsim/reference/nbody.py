@@ -11,7 +11,7 @@ vanishes because x_j - x_i = 0; with eps = 0 a pair at distance 0 (the self
 term, or two coincident bodies) contributes nothing, as in the kernel.
 
 Written for speed as well as truth: the (i, j) plane is cut into blocks of
-``block_i x block_j`` pairs whose temporaries (about 6 arrays of that size)
+``block_i x block_j`` pairs whose temporaries (8 arrays of that size, 1 MiB)
 stay in the L2 cache; every operation is a whole-block numpy call (no Python
 loop over particles), and row blocks run on a small thread pool because numpy
 releases the GIL inside its loops. Differences x_j - x_i are formed exactly
@@ -24,8 +24,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-BLOCK_I = 64
-BLOCK_J = 1024
+BLOCK_I = 32
+BLOCK_J = 512
 
 
 def _masses(mass, n: int) -> np.ndarray:
@@ -43,21 +43,25 @@ def _rows(kind: str, xt: np.ndarray, m: np.ndarray, eps2: float, i0: int, i1: in
     for bodies i0:i1 against all bodies, in blocks of ``block_j`` columns."""
     n = xt.shape[1]
     bi = i1 - i0
-    xi = [xt[k, i0:i1, None] for k in range(3)]              # (bi, 1) columns
-    bufs = np.empty((6, bi * block_j))                       # dx, dy, dz, r2, w, tmp
-    acc = np.zeros((3, bi)) if kind == "a" else np.zeros(bi)
+    # x_i repeated along rows: subtracting two full arrays is faster (1.4x here)
+    # than subtracting a broadcast column
+    xi = np.ascontiguousarray(np.broadcast_to(xt[:, i0:i1, None], (3, bi, block_j)))
+    bufs = np.empty((5, bi * block_j))                       # dx, dy, dz, r2, w
+    full = bufs.reshape(5, bi, block_j)
+    acc = np.zeros((bi, 3)) if kind == "a" else np.zeros(bi)
     for j0 in range(0, n, block_j):
         j1 = min(n, j0 + block_j)
         bj = j1 - j0
-        dx, dy, dz, r2, w, tmp = (b[:bi * bj].reshape(bi, bj) for b in bufs)
-        d = (dx, dy, dz)
+        views = full if bj == block_j else bufs[:, :bi * bj].reshape(5, bi, bj)
+        d, r2, w = views[:3], views[3], views[4]
+        dx, dy, dz = d
         for k in range(3):
-            np.subtract(xt[k, None, j0:j1], xi[k], out=d[k])  # x_j - x_i
+            np.subtract(xt[k, None, j0:j1], xi[k, :, :bj], out=d[k])  # x_j - x_i
         np.multiply(dx, dx, out=r2)
-        np.multiply(dy, dy, out=tmp)
-        r2 += tmp
-        np.multiply(dz, dz, out=tmp)
-        r2 += tmp
+        np.multiply(dy, dy, out=w)                           # w: scratch until sqrt
+        r2 += w
+        np.multiply(dz, dz, out=w)
+        r2 += w
         r2 += eps2
         np.sqrt(r2, out=w)
         if kind == "a":
@@ -67,15 +71,14 @@ def _rows(kind: str, xt: np.ndarray, m: np.ndarray, eps2: float, i0: int, i1: in
         else:                                                # r = 0 (self term) adds 0
             np.divide(m[None, j0:j1], w, out=w, where=w > 0)
         if kind == "a":
-            for k in range(3):
-                acc[k] += np.vecdot(w, d[k])
+            acc += np.einsum("ij,kij->ik", w, d)
         else:
             lo, hi = max(i0, j0), min(i1, j1)                # j == i lies in this block
             if lo < hi:
                 k = np.arange(lo, hi)
                 w[k - i0, k - j0] = 0.0
             acc += w.sum(axis=1)
-    return acc.T if kind == "a" else acc
+    return acc
 
 
 def _blocked(kind: str, position, mass, eps: float, block_i: int, block_j: int,

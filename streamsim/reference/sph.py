@@ -47,7 +47,8 @@ class SPHReference:
         rho = np.array(density, dtype=np.float64).reshape(-1)
         self.n = len(rho)
         self.n_fluid = int(n_fluid)
-        vp = v.copy() if velocity_prev is None else np.array(velocity_prev, np.float64).reshape(-1, 3)
+        vp = (v.copy() if velocity_prev is None
+              else np.array(velocity_prev, np.float64).reshape(-1, 3))
         rp = rho.copy() if density_prev is None else np.array(density_prev, np.float64).reshape(-1)
         # Internal order: slot k holds particle ids[k]; changed at each list rebuild.
         self._ids = np.arange(self.n)

@@ -13,7 +13,6 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..errors import SceneError
 from ..schema import between, ge, gt, meta, parse
 
 Vec3 = tuple[float, float, float]
@@ -52,7 +51,8 @@ class SPHConfig:
     alpha: float = meta(0.1, doc="artificial viscosity coefficient (Monaghan 1992)",
                         check=between(0.0, 10.0))
     gravity: Vec3 = meta((0.0, -9.81, 0.0), doc="body acceleration", unit="m/s^2")
-    cfl: float = meta(0.2, doc="Courant factor of the CFL/viscous condition", check=between(0.0, 1.0))
+    cfl: float = meta(0.2, doc="Courant factor of the CFL/viscous condition",
+                      check=between(0.0, 1.0))
     force_factor: float = meta(0.25, doc="factor of the force condition sqrt(h/|a|)",
                                check=between(0.0, 1.0))
     boundary_layers: int = meta(3, doc="layers of wall particles (>= ceil(2h/dx) for full "
@@ -184,7 +184,8 @@ class SPHParameters:
 
     # --- equation of state (float64, also used by the reference and diagnostics) ----
     def pressure(self, rho: np.ndarray) -> np.ndarray:
-        return self.B * (tait_power(np.asarray(rho, dtype=np.float64) / self.rho0, self.gamma) - 1.0)
+        x = np.asarray(rho, dtype=np.float64) / self.rho0
+        return self.B * (tait_power(x, self.gamma) - 1.0)
 
     def density_for_pressure(self, p: np.ndarray) -> np.ndarray:
         return self.rho0 * (1.0 + np.asarray(p, dtype=np.float64) / self.B) ** (1.0 / self.gamma)
@@ -202,6 +203,3 @@ def tait_power(x, gamma: int):
         e >>= 1
     return result
 
-
-def scene_error(path: str, key: str, message: str) -> SceneError:
-    return SceneError(f"{path}: sph.{key}: {message}")

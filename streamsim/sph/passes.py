@@ -137,5 +137,6 @@ class SPHIntegrate(SPHPass):
         return ([u32(n), u32(self.n_fluid), self.table, state.scratch_buffer("dt", real),
                  self.real(self.dt_prev), u32(1 if self.euler else 0)]
                 + [state.src(a) for a in self.reads]
-                + [state.scratch_buffer("accel", 3 * real * n), state.scratch_buffer("drho", real * n)]
+                + [state.scratch_buffer("accel", 3 * real * n),
+                   state.scratch_buffer("drho", real * n)]
                 + [state.dst(a) for a in self.writes])

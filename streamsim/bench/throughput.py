@@ -1,0 +1,337 @@
+"""``streamsim bench throughput``: the fountain pipeline on OpenCL against numpy and the triad.
+
+What runs, at each N (default 2^16, 2^18, 2^20, 2^22), in one process:
+
+* **engine**: a fountain scene through ``Simulation.step`` + ``finish`` (float32,
+  symplectic Euler, the fused ``advance`` pass): a point emitter (cone 15 deg,
+  speed 4-5 m/s, lifetimes 1.5-2.5 s), gravity, linear drag k = 0.1 /s and a
+  ground plane (restitution 0.5, friction 0), dt = 1 ms. It is the physics of
+  ``NumpyFountain`` with its ``FountainEmitter`` (streamsim/reference/
+  fountain_numpy.py), and it starts from NumpyFountain's own initial state
+  (ages spread over the lifetimes, each particle where its flight would have
+  taken it, landed ones at rest on the ground), so both sides run the same
+  regime: a steady fountain with about half of the particles resting on the
+  ground (the measured fraction is reported). Friction is 0 because friction
+  on a resting layer makes float32 subnormals after ~840 contacts, ~100x slower
+  in numpy and in PoCL alike (bench/README.md).
+* **numpy**: ``NumpyFountain``, the careful numpy implementation (ufuncs into
+  preallocated arrays, cache blocking, gather/scatter of the plane hits).
+* **triad**: the STREAM triad on the same OpenCL device (streamsim/bandwidth.py)
+  with 3 arrays of (plan bytes per particle-step x N / 3) bytes, so that one
+  triad moves as many bytes as one engine step and sees the same cache regime.
+* **skip check**: a gravity-only scene through the engine against
+  ``kernels/bench_gravity.cl``, the minimal hand-written kernel (one pass,
+  v += dt g; x += dt v on packed (N, 3) arrays). Same start, same step count:
+  the final states must be bit-identical (reported), and the speed ratio is
+  engine / hand-written.
+
+Each case gets an untimed warm-up (build, first touch), then ``repeats``
+rounds run the five cases back to back; a case's repeat runs enough steps to
+last ``min_seconds``. Ratios are per round (both sides under the same machine
+load), then the median is taken. Effective GB/s uses the bytes the plan says
+one step moves (``describe_plan()["bytes_per_particle_step"]``: every
+attribute read once and written once) for the engine, and NumpyFountain's own
+traffic model (``bytes_per_step``, the same model without the births counter)
+for numpy. Cold and warm build times come from streamsim/bench/build_times.py.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pyopencl as cl
+
+from ..bandwidth import OpenCLTriad
+from ..build import build_log, build_pass
+from ..device import get_device
+from ..engine import Simulation
+from ..outputs import atomic_write_text, write_json
+from ..reference.fountain_numpy import FountainEmitter, NumpyFountain
+from ..scene import scene_from_dict
+from . import build_times
+from .common import Progress, environment, log, md_table, sig, stats
+
+DT = 1e-3
+G = (0.0, -9.81, 0.0)
+K_LINEAR = 0.1
+RESTITUTION, FRICTION = 0.5, 0.0
+EMITTER = FountainEmitter()
+PRECISION = "float32"
+TARGETS = {"n": 1 << 20, "ratio_to_numpy": 4.0, "fraction_of_triad": 0.80, "skip_ratio": 0.95}
+
+DEFAULT = {"sizes": [16, 18, 20, 22], "repeats": 7, "big_repeats": 5, "min_seconds": 0.25,
+           "build_repeats": 3}
+QUICK = {"sizes": [12, 14], "repeats": 3, "big_repeats": 3, "min_seconds": 0.02,
+         "build_repeats": 1}
+BIG = 1 << 21           # from this size on, ``big_repeats`` rounds
+
+
+def fountain_scene(n: int) -> dict:
+    """The engine's twin of NumpyFountain(n, emitter=FountainEmitter()) as a scene dict."""
+    e = EMITTER
+    return {
+        "description": "bench throughput: point-emitter fountain, gravity, linear drag, ground",
+        "integrator": "symplectic_euler", "precision": PRECISION, "seed": 1,
+        "particles": {"count": n},
+        "time": {"dt": DT, "steps": 0},
+        "emitter": {"shape": "point", "center": list(e.center), "direction": list(e.direction),
+                    "cone_angle": e.cone_angle, "speed": [e.speed_min, e.speed_max],
+                    "lifetime": [e.lifetime_min, e.lifetime_max]},
+        "forces": [{"type": "gravity", "g": list(G)}, {"type": "linear_drag", "k": K_LINEAR}],
+        "boundaries": [{"type": "plane", "point": [0.0, 0.0, 0.0], "normal": [0.0, 1.0, 0.0],
+                        "restitution": RESTITUTION, "friction": FRICTION}],
+    }
+
+
+def gravity_scene(n: int) -> dict:
+    """Gravity only: the plan compiles every other term out (the skip check)."""
+    return {"description": "bench throughput: gravity only (skip check)",
+            "integrator": "symplectic_euler", "precision": PRECISION, "seed": 2,
+            "particles": {"count": n, "layout": "random_box", "min": [-1, 0, -1],
+                          "max": [1, 2, 1], "velocity_spread": 1.0},
+            "time": {"dt": DT, "steps": 0},
+            "forces": [{"type": "gravity", "g": list(G)}]}
+
+
+def resting_fraction(position: np.ndarray, alive=None) -> float:
+    """Fraction of the (live) particles lying on the ground plane y = 0."""
+    on = position[:, 1] <= 1e-6
+    if alive is not None:
+        return float(on[alive].mean()) if alive.any() else 0.0
+    return float(on.mean())
+
+
+# --- the cases: each has run(steps) -> seconds ------------------------------------------
+class NumpyCase:
+    def __init__(self, n: int):
+        self.sim = NumpyFountain(n, g=G, k_linear=K_LINEAR, restitution=RESTITUTION,
+                                 friction=FRICTION, dt=DT, dtype=np.float32, emitter=EMITTER)
+        self.n = n
+        self.bytes_per_particle = self.sim.bytes_per_step() // n
+
+    def run(self, steps: int) -> float:
+        t0 = time.perf_counter()
+        self.sim.step(steps)
+        return time.perf_counter() - t0
+
+    def resting(self) -> float:
+        return resting_fraction(self.sim.position)
+
+
+class EngineCase:
+    def __init__(self, scene: dict, device, start: dict | None = None):
+        t0 = time.perf_counter()
+        builds = len(build_log)
+        self.sim = Simulation(scene_from_dict(scene, f"<{scene['description']}>"), device=device,
+                              precision=PRECISION)
+        self.setup_s = time.perf_counter() - t0
+        self.build_s = sum(s for _, s in build_log[builds:])   # 0 when built earlier in-process
+        if start is not None:
+            self.sim.restore(start, 0)
+        self.n = self.sim.n
+        self.bytes_per_particle = self.sim.describe_plan()["bytes_per_particle_step"]
+
+    def run(self, steps: int) -> float:
+        t0 = time.perf_counter()
+        self.sim.step(steps)
+        self.sim.finish()
+        return time.perf_counter() - t0
+
+    def resting(self) -> float:
+        s = self.sim.state()
+        return resting_fraction(s["position"], s.get("alive"))
+
+
+class HandGravity:
+    """kernels/bench_gravity.cl on its own ping-pong buffers."""
+
+    def __init__(self, device, position: np.ndarray, velocity: np.ndarray):
+        self.device, self.queue = device, device.queue
+        self.n = len(position)
+        self.kernel = build_pass(device.context, "bench_gravity", {}, PRECISION)
+        mf, ctx = cl.mem_flags, device.context
+        x = np.ascontiguousarray(position, np.float32)
+        v = np.ascontiguousarray(velocity, np.float32)
+        self.src = [cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=a) for a in (x, v)]
+        self.dst = [cl.Buffer(ctx, mf.READ_WRITE, a.nbytes) for a in (x, v)]
+        self.uniform = (np.uint32(self.n), np.float32(DT), *(np.float32(c) for c in G))
+        self.bytes_per_particle = 2 * 2 * 3 * 4
+
+    def run(self, steps: int) -> float:
+        t0 = time.perf_counter()
+        for _ in range(steps):       # the same host calls per launch as Pass.enqueue
+            self.kernel.set_args(*self.uniform, *self.src, *self.dst)
+            cl.enqueue_nd_range_kernel(self.queue, self.kernel, (self.n,), None)
+            self.src, self.dst = self.dst, self.src
+        self.queue.finish()
+        return time.perf_counter() - t0
+
+    def state(self) -> dict:
+        out = {k: np.empty((self.n, 3), np.float32) for k in ("position", "velocity")}
+        cl.enqueue_copy(self.queue, out["position"], self.src[0])
+        cl.enqueue_copy(self.queue, out["velocity"], self.src[1])
+        self.queue.finish()
+        return out
+
+
+def _steps_for(case, min_seconds: float) -> int:
+    """Steps per timed repeat: enough to last ``min_seconds`` (from a 2-step probe)."""
+    t = case.run(2) / 2
+    return max(1, math.ceil(min_seconds / max(t, 1e-7)))
+
+
+def measure_size(n: int, device, repeats: int, min_seconds: float, progress=None) -> dict:
+    numpy_case = NumpyCase(n)
+    start = {"position": numpy_case.sim.position, "velocity": numpy_case.sim.velocity,
+             "age": numpy_case.sim.age, "lifetime": numpy_case.sim.lifetime,
+             "births": np.ones(n, np.uint32)}
+    engine = EngineCase(fountain_scene(n), device, start)
+    gravity = EngineCase(gravity_scene(n), device)
+    g0 = gravity.sim.state()
+    hand = HandGravity(device, g0["position"], g0["velocity"])
+    triad = OpenCLTriad(device, engine.bytes_per_particle * n // 3, PRECISION)
+
+    # Warm-up (not timed): first touch of every buffer, PoCL's first launch of each kernel.
+    for case in (engine, numpy_case, gravity, hand):
+        case.run(2)
+    triad.calibrate(warmup=3, min_seconds=min_seconds / 4)
+    k_engine = _steps_for(engine, min_seconds)
+    k_numpy = _steps_for(numpy_case, min_seconds)
+    k_gravity = _steps_for(gravity, min_seconds / 2)
+    hand.run(gravity.sim.steps_done - 2)        # the hand kernel catches up: same step count
+
+    rates = {"engine": [], "numpy": [], "gravity": [], "hand": []}
+    triad_gbps = []
+    for r in range(repeats):
+        rates["engine"].append(k_engine / engine.run(k_engine))
+        rates["numpy"].append(k_numpy / numpy_case.run(k_numpy))
+        triad_gbps.append(triad.repeat())
+        rates["gravity"].append(k_gravity / gravity.run(k_gravity))
+        rates["hand"].append(k_gravity / hand.run(k_gravity))
+        if progress is not None:
+            progress.update(1, f"N = 2^{int(math.log2(n))}, repeat {r + 1}/{repeats}")
+    triad.check()
+
+    a = {k: np.asarray(v) for k, v in rates.items()}
+    tri = np.asarray(triad_gbps)
+    engine_gbps = a["engine"] * engine.bytes_per_particle * n / 1e9
+    numpy_gbps = a["numpy"] * numpy_case.bytes_per_particle * n / 1e9
+    got, want = gravity.sim.state(), hand.state()
+    identical = all(np.array_equal(got[k], want[k]) for k in ("position", "velocity"))
+    return {
+        "n": n, "log2_n": int(round(math.log2(n))), "repeats": repeats,
+        "steps_per_repeat": {"engine": k_engine, "numpy": k_numpy, "gravity": k_gravity},
+        "engine": {"steps_per_s": stats(a["engine"]),
+                   "particle_steps_per_s": stats(a["engine"] * n),
+                   "gbps": stats(engine_gbps),
+                   "bytes_per_particle_step": engine.bytes_per_particle,
+                   "setup_s": engine.setup_s, "in_process_build_s": engine.build_s,
+                   "resting_fraction": engine.resting()},
+        "numpy": {"steps_per_s": stats(a["numpy"]),
+                  "particle_steps_per_s": stats(a["numpy"] * n), "gbps": stats(numpy_gbps),
+                  "bytes_per_particle_step": numpy_case.bytes_per_particle,
+                  "resting_fraction": numpy_case.resting()},
+        "triad": {"gbps": stats(tri), "bytes_per_array": triad.bytes_per_array,
+                  "launches_per_repeat": triad.launches},
+        "fraction_of_triad": stats(engine_gbps / tri),
+        "ratio_to_numpy": stats(a["engine"] / a["numpy"]),
+        "skip": {"engine_steps_per_s": stats(a["gravity"]), "hand_steps_per_s": stats(a["hand"]),
+                 "engine_gbps": stats(a["gravity"] * gravity.bytes_per_particle * n / 1e9),
+                 "hand_gbps": stats(a["hand"] * hand.bytes_per_particle * n / 1e9),
+                 "ratio": stats(a["gravity"] / a["hand"]), "bit_identical": identical,
+                 "steps_compared": gravity.sim.steps_done,
+                 "bytes_per_particle_step": gravity.bytes_per_particle},
+    }
+
+
+def _row(r: dict) -> list:
+    e, nump = r["engine"], r["numpy"]
+
+    def med_iqr(s, scale=1.0):
+        return f"{sig(s['median'] * scale)} ({sig(s['p25'] * scale)}-{sig(s['p75'] * scale)})"
+    return [f"2^{r['log2_n']}", med_iqr(e["particle_steps_per_s"], 1e-6), sig(e["gbps"]["median"]),
+            sig(r["triad"]["gbps"]["median"]), sig(r["fraction_of_triad"]["median"], 2),
+            med_iqr(nump["particle_steps_per_s"], 1e-6), sig(nump["gbps"]["median"]),
+            f"{sig(r['ratio_to_numpy']['median'], 2)} ({sig(r['ratio_to_numpy']['p25'], 2)}-"
+            f"{sig(r['ratio_to_numpy']['p75'], 2)})",
+            f"{sig(r['skip']['ratio']['median'], 2)} ({sig(r['skip']['ratio']['p25'], 2)}-"
+            f"{sig(r['skip']['ratio']['p75'], 2)})" + ("" if r["skip"]["bit_identical"] else " (!)"),
+            f"{e['resting_fraction']:.2f} / {nump['resting_fraction']:.2f}"]
+
+
+HEADERS = ["N", "engine Mparticle-steps/s (IQR)", "engine GB/s", "triad GB/s", "x triad",
+           "numpy Mparticle-steps/s (IQR)", "numpy GB/s", "x numpy (IQR)",
+           "skip ratio (IQR)", "resting engine / numpy"]
+
+
+def report(result: dict) -> str:
+    rows = [_row(r) for r in result["sizes"]]
+    b = result["build"]
+    first = result["sizes"][0]
+    lines = [f"## streamsim bench throughput ({result['device']})", "",
+             f"Fountain pipeline, {PRECISION}, symplectic Euler, dt = {DT:g} s, fused `advance` "
+             f"pass, {first['engine']['bytes_per_particle_step']} B/particle-step (plan); numpy "
+             f"model {first['numpy']['bytes_per_particle_step']} B. Medians over repeats "
+             "(IQR in brackets); ratios per repeat, then the median.", "",
+             md_table(HEADERS, rows), "",
+             f"Kernel build of the fountain plan ({', '.join(b['passes'])}): cold "
+             f"{b['cold_s_median']:.3f} s, warm {b['warm_s_median']:.3f} s (medians of "
+             f"{len(b['cold_s'])}, fresh processes).",
+             "Skip check: gravity-only scene through the engine / `kernels/bench_gravity.cl`; "
+             + ("final states bit-identical at every size." if all(
+                 r["skip"]["bit_identical"] for r in result["sizes"])
+                else "(!) final states differ.")]
+    t = result.get("targets")
+    if t:
+        lines.append(f"Targets at N = 2^{int(math.log2(t['n']))}: x numpy {sig(t['ratio_to_numpy'], 2)}"
+                     f" (>= {TARGETS['ratio_to_numpy']:g}: {'met' if t['ratio_met'] else 'NOT met'}),"
+                     f" x triad {sig(t['fraction_of_triad'], 2)} (>= {TARGETS['fraction_of_triad']:g}:"
+                     f" {'met' if t['fraction_met'] else 'NOT met'}), skip ratio "
+                     f"{sig(t['skip_ratio'], 2)} (>= {TARGETS['skip_ratio']:g}: "
+                     f"{'met' if t['skip_met'] else 'NOT met'}).")
+    return "\n".join(lines)
+
+
+def run(out, quick: bool = False, sizes=None, repeats: int | None = None,
+        min_seconds: float | None = None, build_repeats: int | None = None,
+        device=None) -> dict:
+    cfg = dict(QUICK if quick else DEFAULT)
+    for key, value in (("sizes", sizes), ("repeats", repeats), ("min_seconds", min_seconds),
+                       ("build_repeats", build_repeats)):
+        if value is not None:
+            cfg[key] = value
+    if repeats is not None:
+        cfg["big_repeats"] = repeats
+    dev = get_device(device)
+    ns = [1 << int(s) if int(s) < 64 else int(s) for s in cfg["sizes"]]
+    plan_repeats = [cfg["big_repeats"] if n >= BIG else cfg["repeats"] for n in ns]
+    log(f"bench throughput on {dev.info.describe()}: N = {', '.join(str(n) for n in ns)}")
+    result = {"benchmark": "throughput", "quick": quick, "config": cfg,
+              "device": dev.info.describe(), "environment": environment(dev),
+              "scene": fountain_scene(0), "gravity_scene": gravity_scene(0), "sizes": []}
+    log(f"build times: {cfg['build_repeats']} cold/warm pair(s) in fresh processes")
+    result["build"] = build_times.measure(cfg["build_repeats"], scene=fountain_scene(1024),
+                                          precision=PRECISION, device=device)
+    progress = Progress(sum(plan_repeats), "bench throughput")
+    try:
+        for n, reps in zip(ns, plan_repeats):
+            result["sizes"].append(measure_size(n, dev, reps, cfg["min_seconds"], progress))
+    finally:
+        progress.close()
+    at = next((r for r in result["sizes"] if r["n"] == TARGETS["n"]), None)
+    if at is not None:
+        ratio = at["ratio_to_numpy"]["median"]
+        frac = at["fraction_of_triad"]["median"]
+        skip = at["skip"]["ratio"]["median"]
+        result["targets"] = {"n": at["n"], "ratio_to_numpy": ratio, "fraction_of_triad": frac,
+                             "skip_ratio": skip,
+                             "ratio_met": ratio >= TARGETS["ratio_to_numpy"],
+                             "fraction_met": frac >= TARGETS["fraction_of_triad"],
+                             "skip_met": skip >= TARGETS["skip_ratio"]}
+    text = report(result)
+    result["table"] = text
+    write_json(out / "throughput.json", result)
+    atomic_write_text(out / "throughput.md", text + "\n")
+    print(text)
+    return result
