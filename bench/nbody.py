@@ -13,11 +13,12 @@ included, as they are computed) and GFLOP/s at the usual 20 flops per
 interaction, the ratio to numpy, and the norm-relative error of each
 accelerations array against OpenCL float64 (itself checked against numpy).
 
-numpy at large N: when N^2 exceeds --numpy-pairs it computes only the first
-rows (bodies 0..k-1 against all N) and its rate is that of those k*N pairs;
-the table marks such rows "(k rows)". The rate per pair does not depend on k
-once k is a few blocks, so this is an extrapolation of the rate, not of the
-answer. float64 is compared with numpy on the same rows.
+numpy computes all N^2 accelerations too, but with Newton's third law (each
+pair's distance and r^-3 serve both bodies, see streamsim/reference/nbody.py),
+which a gather cannot use; its rate is still counted as N^2 interactions per
+evaluation. At large N it is slow (about 11 s at N = 65536), so it is timed
+only in the rounds that fit in --numpy-seconds (at least one; the table gives
+the count), and warmed up on the first 1024 bodies rather than the full set.
 """
 from __future__ import annotations
 
@@ -72,19 +73,32 @@ class OpenCLCase:
 
 
 class NumpyCase:
-    def __init__(self, x, max_pairs):
-        n = len(x)
-        self.x = x
-        self.rows = n if n * n <= max_pairs else max(ref.BLOCK_I, max_pairs // n)
-        self.label = "numpy float64" + ("" if self.rows == n else f" ({self.rows} rows)")
-        self.pairs = self.rows * n
+    label = "numpy float64"
+
+    def __init__(self, x, budget_s):
+        self.x, self.budget_s = x, budget_s
+        self.pairs = len(x) ** 2
         self.out = None
+        self.spent, self.runs = 0.0, 0
+
+    def warm_up(self) -> None:
+        ref.accelerations(self.x[:1024], G, EPS, 1.0 / len(self.x))
+
+    def wanted(self) -> bool:
+        """Time this round? Always the first; later ones while the budget lasts."""
+        if self.spent == 0.0:
+            return True
+        per_run = self.spent / self.runs
+        return self.spent + per_run <= self.budget_s
 
     def run(self) -> float:
         n = len(self.x)
         t0 = time.perf_counter()
-        self.out = ref.accelerations(self.x, G, EPS, 1.0 / n, rows=(0, self.rows))
-        return time.perf_counter() - t0
+        self.out = ref.accelerations(self.x, G, EPS, 1.0 / n)
+        t = time.perf_counter() - t0
+        self.spent += t
+        self.runs += 1
+        return t
 
     def result(self) -> np.ndarray:
         return self.out
@@ -94,52 +108,56 @@ def rel(a, b) -> float:
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
 
-def bench_size(device, n, repeats, max_pairs, local_size, log):
+def bench_size(device, n, repeats, numpy_seconds, local_size, log):
     x, _ = ref.plummer(n, seed=0)
     x32 = x.astype(np.float32)
+    numpy_case = NumpyCase(x32.astype(np.float64), numpy_seconds)
     cases = [OpenCLCase(device, x32, "float32", local_size=local_size),
              OpenCLCase(device, x32, "float32", compensated=True, local_size=local_size),
              OpenCLCase(device, x32.astype(np.float64), "float64", local_size=local_size),
-             NumpyCase(x32.astype(np.float64), max_pairs)]
-    for c in cases:                                  # warm-up: build, first touch
+             numpy_case]
+    for c in cases[:3]:                              # warm-up: build, first touch
         c.run()
+    numpy_case.warm_up()
     times = {c.label: [] for c in cases}
     for r in range(repeats):
-        for c in cases:
+        ran = [c for c in cases if c is not numpy_case or numpy_case.wanted()]
+        for c in ran:
             times[c.label].append(c.run())
         log(f"  N={n} round {r + 1}/{repeats}: "
-            + ", ".join(f"{c.label} {times[c.label][-1] * 1e3:.0f} ms" for c in cases))
+            + ", ".join(f"{c.label} {times[c.label][-1] * 1e3:.0f} ms" for c in ran))
     a64 = cases[2].result()
-    np_rows = cases[3].rows
+    a_numpy = numpy_case.result()
     rows = []
     numpy_rate = None
     for c in cases:
         ts = times[c.label]
         rates = [c.pairs / t / 1e9 for t in ts]
         med = c.pairs / statistics.median(ts) / 1e9
-        if isinstance(c, NumpyCase):
+        if c is numpy_case:
             numpy_rate = med
-            err = rel(c.result(), a64[:np_rows])     # numpy vs OpenCL float64 on its rows
+            err = rel(a_numpy, a64)                  # numpy vs OpenCL float64
         elif c.precision == "float64":
-            err = rel(a64[:np_rows], cases[3].result())
+            err = rel(a64, a_numpy)
         else:
             err = rel(c.result(), a64)
         rows.append({"n": n, "impl": c.label, "pairs": c.pairs, "times_s": ts,
-                     "median_gpairs": med, "min_gpairs": min(rates), "max_gpairs": max(rates),
-                     "gflops": med * FLOPS_PER_PAIR, "rel_err": err})
+                     "runs": len(ts), "median_gpairs": med, "min_gpairs": min(rates),
+                     "max_gpairs": max(rates), "gflops": med * FLOPS_PER_PAIR,
+                     "rel_err": err})
     for row in rows:
         row["vs_numpy"] = row["median_gpairs"] / numpy_rate
     return rows
 
 
 def table(rows) -> str:
-    head = ("| N | implementation | G interactions/s (median) | min-max | GFLOP/s | vs numpy "
-            "| rel. error |\n|---:|---|---:|---:|---:|---:|---|\n")
+    head = ("| N | implementation | runs | G interactions/s (median) | min-max | GFLOP/s "
+            "| vs numpy | rel. error |\n|---:|---|---:|---:|---:|---:|---:|---|\n")
     lines = []
     for r in rows:
         what = ("vs OpenCL float64" if not r["impl"].startswith(("numpy", "OpenCL float64"))
                 else "float64 vs numpy")
-        lines.append(f"| {r['n']} | {r['impl']} | {r['median_gpairs']:.3f} | "
+        lines.append(f"| {r['n']} | {r['impl']} | {r['runs']} | {r['median_gpairs']:.3f} | "
                      f"{r['min_gpairs']:.2f}-{r['max_gpairs']:.2f} | {r['gflops']:.1f} | "
                      f"{r['vs_numpy']:.1f}x | {r['rel_err']:.1e} ({what}) |")
     return head + "\n".join(lines)
@@ -149,8 +167,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[4096, 16384, 65536])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--numpy-pairs", type=float, default=16384.0 ** 2,
-                    help="numpy times at most this many pairs per call (first rows only)")
+    ap.add_argument("--numpy-seconds", type=float, default=40.0,
+                    help="time numpy in as many rounds as fit in this many seconds per N "
+                         "(at least one)")
     ap.add_argument("--local-size", type=int, default=None,
                     help="work-group size (default: the pass's own, streamsim.nbody.LOCAL_SIZE)")
     ap.add_argument("--device", default=None, help="OpenCL device spec (default PoCL CPU)")
@@ -172,14 +191,13 @@ def main(argv=None) -> int:
     log(f"device: {info['device']}")
     rows = []
     for n in args.sizes:
-        rows += bench_size(device, n, args.repeats, int(args.numpy_pairs), args.local_size, log)
+        rows += bench_size(device, n, args.repeats, args.numpy_seconds, args.local_size, log)
     print(f"N-body all-pairs accelerations, {device.info.name}; Plummer sphere, eps = {EPS}, "
           f"{args.repeats} interleaved rounds after one warm-up, medians.\n")
     print(table(rows))
-    partial = [r for r in rows if "rows)" in r["impl"]]
-    if partial:
-        print("\nnumpy rows marked (k rows) time bodies 0..k-1 against all N: the rate per "
-              "interaction is measured on those k*N pairs and stands for the whole N^2.")
+    print("\nnumpy uses Newton's third law (half the pair evaluations) and is counted at N^2 "
+          "interactions like the gather; runs < repeats where it was timed in fewer rounds "
+          "(--numpy-seconds).")
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "nbody.json").write_text(json.dumps({"info": info, "rows": rows}, indent=1))

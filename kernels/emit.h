@@ -23,22 +23,25 @@ inline void emit_particle(uint id, real3 *x, real3 *v, real3 *c, real *age, real
 #if defined(EMIT_POINT)
     *x = centre;
 #elif defined(EMIT_DISC)
-    real rad = P[o + 9] * sqrt(u0), ang = TWO_PI * u1;   // uniform over the disc area
-    *x = centre + (rad * cos(ang)) * PARAM3(P, o + 3) + (rad * sin(ang)) * PARAM3(P, o + 6);
+    real rad = P[o + 9] * sqrt(u0), ca, sa;               // uniform over the disc area
+    sincos_turns(u1, &ca, &sa);
+    *x = centre + (rad * ca) * PARAM3(P, o + 3) + (rad * sa) * PARAM3(P, o + 6);
 #elif defined(EMIT_BOX)
     *x = centre + (real3)(u0 - R(0.5), u1 - R(0.5), u2 - R(0.5)) * PARAM3(P, o + 10);
 #elif defined(EMIT_SPHERE)
-    real z = R(1.0) - R(2.0) * u0, s = sqrt(fmax(R(0.0), R(1.0) - z * z)), phi = TWO_PI * u1;
-    *x = centre + P[o + 9] * (real3)(s * cos(phi), s * sin(phi), z);  // uniform on the shell
+    real z = R(1.0) - R(2.0) * u0, s = sqrt(fmax(R(0.0), R(1.0) - z * z)), cp, sp;
+    sincos_turns(u1, &cp, &sp);
+    *x = centre + P[o + 9] * (real3)(s * cp, s * sp, z);  // uniform on the shell
 #else
 #error "no emitter shape"
 #endif
     // direction uniform over the cone's solid angle: cos(theta) uniform in [cos(alpha), 1]
     real cos_t = R(1.0) - u3 * (R(1.0) - P[o + 22]);
     real sin_t = sqrt(fmax(R(0.0), R(1.0) - cos_t * cos_t));
-    real phi_v = TWO_PI * u4;
+    real cv, sv;
+    sincos_turns(u4, &cv, &sv);
     real3 dir = cos_t * PARAM3(P, o + 13)
-              + (sin_t * cos(phi_v)) * PARAM3(P, o + 16) + (sin_t * sin(phi_v)) * PARAM3(P, o + 19);
+              + (sin_t * cv) * PARAM3(P, o + 16) + (sin_t * sv) * PARAM3(P, o + 19);
     *v = (P[o + 23] + (P[o + 24] - P[o + 23]) * u5) * dir;
     *life = P[o + 25] + (P[o + 26] - P[o + 25]) * u6;
     *age = R(0.0);

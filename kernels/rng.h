@@ -15,7 +15,8 @@
 #define PHILOX_W1 0xBB67AE85u
 
 inline uint4 philox4x32_10(uint4 ctr, uint2 key) {
-    for (int round = 0; round < 10; ++round) {
+#pragma unroll
+    for (int round = 0; round < 10; ++round) {   // unrolled: no inner loop to stop vectorizing
         uint hi0 = mul_hi(PHILOX_M0, ctr.x), lo0 = PHILOX_M0 * ctr.x;
         uint hi1 = mul_hi(PHILOX_M1, ctr.z), lo1 = PHILOX_M1 * ctr.z;
         ctr = (uint4)(hi1 ^ ctr.y ^ key.x, lo1, hi0 ^ ctr.w ^ key.y, lo0);
@@ -27,5 +28,31 @@ inline uint4 philox4x32_10(uint4 ctr, uint2 key) {
 // Top 24 bits as a uniform in [0, 1): exact in float and double alike, so a
 // float32 and a float64 run draw the same numbers.
 inline real uniform24(uint r) { return (real)(r >> 8) * R(5.9604644775390625e-08); }
+
+// cos(2 pi u) and sin(2 pi u) for u in [0, 1), with no call to the math library:
+// PoCL's sin/cos are calls, and a call anywhere in a kernel keeps its work-item loop
+// from vectorizing (a fountain step ran 2.2x slower). Quadrant from 4u, then Taylor
+// series of cos and sin on theta in [0, pi/2) in nested (Horner) form,
+//   sin t = t (1 - t^2/(2*3) (1 - t^2/(4*5) (1 - ...))),  cos t = 1 - t^2/(1*2) (1 - ...),
+// SINCOS_TERMS = 11 terms: truncation (pi/2)^23 / 23! ~ 1e-18, below float64 rounding.
+// streamsim/rng.py: sincos_turns is the same arithmetic in numpy.
+#define SINCOS_TERMS 11
+inline void sincos_turns(real u, real *c, real *s) {
+    real q = u * R(4.0);
+    real k = floor(q);
+    real t = (q - k) * R(1.5707963267948966);
+    real t2 = t * t, cs = R(1.0), sn = R(1.0);
+#pragma unroll
+    for (int j = SINCOS_TERMS; j >= 1; --j) {
+        sn = R(1.0) - t2 * sn / (real)((2 * j) * (2 * j + 1));
+        cs = R(1.0) - t2 * cs / (real)((2 * j - 1) * (2 * j));
+    }
+    sn = t * sn;
+    // rotate by the quadrant k: (c, s) -> (-s, c) -> (-c, -s) -> (s, -c)
+    real c1 = k == R(1.0) ? -sn : (k == R(2.0) ? -cs : (k == R(3.0) ? sn : cs));
+    real s1 = k == R(1.0) ? cs : (k == R(2.0) ? -sn : (k == R(3.0) ? -cs : sn));
+    *c = c1;
+    *s = s1;
+}
 
 #endif

@@ -34,3 +34,24 @@ def uniform24(r: np.ndarray, dtype) -> np.ndarray:
 
 def seed_key(seed: int) -> tuple[int, int]:
     return seed & 0xFFFFFFFF, (seed >> 32) & 0xFFFFFFFF
+
+
+SINCOS_TERMS = 11
+
+
+def sincos_turns(u: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """cos(2 pi u), sin(2 pi u) by the arithmetic of kernels/rng.h's sincos_turns."""
+    r = dtype
+    q = u * r(4.0)
+    k = np.floor(q)
+    t = (q - k) * r(1.5707963267948966)
+    t2 = t * t
+    cs = np.ones_like(t)
+    sn = np.ones_like(t)
+    for j in range(SINCOS_TERMS, 0, -1):
+        sn = r(1.0) - t2 * sn / r((2 * j) * (2 * j + 1))
+        cs = r(1.0) - t2 * cs / r((2 * j - 1) * (2 * j))
+    sn = t * sn
+    c = np.select([k == 1, k == 2, k == 3], [-sn, -cs, sn], cs)
+    s = np.select([k == 1, k == 2, k == 3], [cs, -sn, -cs], sn)
+    return c.astype(dtype), s.astype(dtype)

@@ -25,3 +25,17 @@ def test_uniform24_range_and_mean():
     assert u.min() >= 0 and u.max() < 1
     # mean of 1e5 uniforms: standard error 0.29/sqrt(1e5) = 9e-4; 5 sigma
     assert abs(u.mean() - 0.5) < 4.6e-3
+
+
+def test_sincos_turns_is_accurate_to_a_few_ulps():
+    # Taylor truncation ~1e-18 plus ~10 rounding steps of Horner: within 8 ulps of 1
+    from streamsim.rng import sincos_turns
+    u = np.random.default_rng(0).uniform(size=100_000)
+    u = np.concatenate([u, [0.0, 0.25, 0.5, 0.75, 1 - 2 ** -24]])
+    for dtype, ulp in ((np.float64, 2.0 ** -52), (np.float32, 2.0 ** -23)):
+        x = u.astype(dtype)
+        c, s = sincos_turns(x, dtype)
+        exact = 2 * np.pi * x.astype(np.float64)
+        assert np.abs(c - np.cos(exact)).max() < 8 * ulp
+        assert np.abs(s - np.sin(exact)).max() < 8 * ulp
+        assert np.abs(c.astype(np.float64) ** 2 + s.astype(np.float64) ** 2 - 1).max() < 16 * ulp

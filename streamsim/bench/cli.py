@@ -71,9 +71,9 @@ def add_bench_parser(subparsers) -> None:
     q.add_argument("--sizes", type=_sizes, default=None,
                    help="log2 of the particle counts (default '16,18,20,22'; quick '12,14')")
     q.add_argument("--repeats", type=_positive(int), default=None,
-                   help="timed rounds per size (default 7, 5 from 2^21 on; quick 3)")
+                   help="timed rounds per size (default 11, 7 from 2^21 on; quick 3)")
     q.add_argument("--min-seconds", type=_positive(float), default=None,
-                   help="shortest timed repeat of each case (default 0.25 s)")
+                   help="shortest timed repeat of each case (default 0.3 s)")
     q.add_argument("--build-repeats", type=_positive(int), default=None,
                    help="cold/warm build pairs in fresh processes (default 3; quick 1)")
 

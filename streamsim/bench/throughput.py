@@ -4,16 +4,22 @@ What runs, at each N (default 2^16, 2^18, 2^20, 2^22), in one process:
 
 * **engine**: a fountain scene through ``Simulation.step`` + ``finish`` (float32,
   symplectic Euler, the fused ``advance`` pass): a point emitter (cone 15 deg,
-  speed 4-5 m/s, lifetimes 1.5-2.5 s), gravity, linear drag k = 0.1 /s and a
-  ground plane (restitution 0.5, friction 0), dt = 1 ms. It is the physics of
-  ``NumpyFountain`` with its ``FountainEmitter`` (streamsim/reference/
-  fountain_numpy.py), and it starts from NumpyFountain's own initial state
-  (ages spread over the lifetimes, each particle where its flight would have
-  taken it, landed ones at rest on the ground), so both sides run the same
-  regime: a steady fountain with about half of the particles resting on the
-  ground (the measured fraction is reported). Friction is 0 because friction
-  on a resting layer makes float32 subnormals after ~840 contacts, ~100x slower
-  in numpy and in PoCL alike (bench/README.md).
+  speed 4-5 m/s, lifetimes 1.5-2.5 s), gravity, linear drag k = 0.1 /s and an
+  absorbing ground plane (restitution 0, friction 1: a particle stops where it
+  lands), dt = 1 ms. It is the physics of ``NumpyFountain`` with its
+  ``FountainEmitter`` (streamsim/reference/fountain_numpy.py), and it starts
+  from NumpyFountain's own initial state (ages spread over the lifetimes, each
+  particle where its flight would have taken it, landed ones at rest on the
+  ground), so both sides run the same regime. The absorbing ground makes that
+  start the steady state, whatever the number of steps a size runs: about half
+  of the particles lie on the ground and touch it every step (a flight of
+  ~0.9 s in lifetimes of 1.5-2.5 s; the measured fraction at the end is a
+  column). With a bouncing ground (restitution 0.5) the particles bounce for
+  ~1.8 s, the start is not the steady state, and the resting fraction drifted
+  from 0.5 to 0.15 over the longer runs of the small sizes. Friction 1 zeroes
+  the tangential velocity on contact; a partial friction on a resting layer
+  makes float32 subnormals after ~840 contacts, ~100x slower in numpy and in
+  PoCL alike (bench/README.md).
 * **numpy**: ``NumpyFountain``, the careful numpy implementation (ufuncs into
   preallocated arrays, cache blocking, gather/scatter of the plane hits).
 * **triad**: the STREAM triad on the same OpenCL device (streamsim/bandwidth.py)
@@ -55,12 +61,12 @@ from .common import Progress, environment, log, md_table, sig, stats
 DT = 1e-3
 G = (0.0, -9.81, 0.0)
 K_LINEAR = 0.1
-RESTITUTION, FRICTION = 0.5, 0.0
+RESTITUTION, FRICTION = 0.0, 1.0     # an absorbing ground: see the module docstring
 EMITTER = FountainEmitter()
 PRECISION = "float32"
 TARGETS = {"n": 1 << 20, "ratio_to_numpy": 4.0, "fraction_of_triad": 0.80, "skip_ratio": 0.95}
 
-DEFAULT = {"sizes": [16, 18, 20, 22], "repeats": 7, "big_repeats": 5, "min_seconds": 0.25,
+DEFAULT = {"sizes": [16, 18, 20, 22], "repeats": 11, "big_repeats": 7, "min_seconds": 0.3,
            "build_repeats": 3}
 QUICK = {"sizes": [12, 14], "repeats": 3, "big_repeats": 3, "min_seconds": 0.02,
          "build_repeats": 1}
@@ -256,7 +262,8 @@ def _row(r: dict) -> list:
             f"{sig(r['ratio_to_numpy']['median'], 2)} ({sig(r['ratio_to_numpy']['p25'], 2)}-"
             f"{sig(r['ratio_to_numpy']['p75'], 2)})",
             f"{sig(r['skip']['ratio']['median'], 2)} ({sig(r['skip']['ratio']['p25'], 2)}-"
-            f"{sig(r['skip']['ratio']['p75'], 2)})" + ("" if r["skip"]["bit_identical"] else " (!)"),
+            f"{sig(r['skip']['ratio']['p75'], 2)})"
+            + ("" if r["skip"]["bit_identical"] else " (!)"),
             f"{e['resting_fraction']:.2f} / {nump['resting_fraction']:.2f}"]
 
 
@@ -284,12 +291,12 @@ def report(result: dict) -> str:
                 else "(!) final states differ.")]
     t = result.get("targets")
     if t:
-        lines.append(f"Targets at N = 2^{int(math.log2(t['n']))}: x numpy {sig(t['ratio_to_numpy'], 2)}"
-                     f" (>= {TARGETS['ratio_to_numpy']:g}: {'met' if t['ratio_met'] else 'NOT met'}),"
-                     f" x triad {sig(t['fraction_of_triad'], 2)} (>= {TARGETS['fraction_of_triad']:g}:"
-                     f" {'met' if t['fraction_met'] else 'NOT met'}), skip ratio "
-                     f"{sig(t['skip_ratio'], 2)} (>= {TARGETS['skip_ratio']:g}: "
-                     f"{'met' if t['skip_met'] else 'NOT met'}).")
+        def verdict(value, key, met):
+            return f"{sig(value, 2)} (>= {TARGETS[key]:g}: {'met' if met else 'NOT met'})"
+        lines.append(f"Targets at N = 2^{int(math.log2(t['n']))}: x numpy "
+                     f"{verdict(t['ratio_to_numpy'], 'ratio_to_numpy', t['ratio_met'])}, x triad "
+                     f"{verdict(t['fraction_of_triad'], 'fraction_of_triad', t['fraction_met'])}, "
+                     f"skip ratio {verdict(t['skip_ratio'], 'skip_ratio', t['skip_met'])}.")
     return "\n".join(lines)
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..rng import philox4x32_10, uniform24
+from ..rng import philox4x32_10, sincos_turns, uniform24
 
 
 def dot3(a, b):
@@ -165,25 +165,24 @@ class LocalReference:
             [uniform24(r1[:, k], self.dtype) for k in range(3)]
         o = d["P_EMITTER"]
         centre = p3(P, o)
-        two_pi = r(6.283185307179586)
         if "EMIT_POINT" in d:
             pos = np.broadcast_to(centre, (reborn.size, 3))
         elif "EMIT_DISC" in d:
-            rad, ang = P[o + 9] * np.sqrt(u[0]), two_pi * u[1]
-            pos = centre + (rad * np.cos(ang))[:, None] * p3(P, o + 3) + \
-                (rad * np.sin(ang))[:, None] * p3(P, o + 6)
+            rad = P[o + 9] * np.sqrt(u[0])
+            ca, sa = sincos_turns(u[1], self.dtype)
+            pos = centre + (rad * ca)[:, None] * p3(P, o + 3) + (rad * sa)[:, None] * p3(P, o + 6)
         elif "EMIT_BOX" in d:
             pos = centre + np.stack([u[0] - r(0.5), u[1] - r(0.5), u[2] - r(0.5)], axis=-1) * p3(P, o + 10)
         else:
             z = r(1) - r(2) * u[0]
             s = np.sqrt(np.maximum(r(0), r(1) - z * z))
-            phi = two_pi * u[1]
-            pos = centre + P[o + 9] * np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=-1)
+            cp, sp = sincos_turns(u[1], self.dtype)
+            pos = centre + P[o + 9] * np.stack([s * cp, s * sp, z], axis=-1)
         cos_t = r(1) - u[3] * (r(1) - P[o + 22])
         sin_t = np.sqrt(np.maximum(r(0), r(1) - cos_t * cos_t))
-        phi_v = two_pi * u[4]
-        direction = cos_t[:, None] * p3(P, o + 13) + (sin_t * np.cos(phi_v))[:, None] * p3(P, o + 16) \
-            + (sin_t * np.sin(phi_v))[:, None] * p3(P, o + 19)
+        cv, sv = sincos_turns(u[4], self.dtype)
+        direction = cos_t[:, None] * p3(P, o + 13) + (sin_t * cv)[:, None] * p3(P, o + 16) \
+            + (sin_t * sv)[:, None] * p3(P, o + 19)
         x[reborn] = pos
         v[reborn] = (P[o + 23] + (P[o + 24] - P[o + 23]) * u[5])[:, None] * direction
         life[reborn] = P[o + 25] + (P[o + 26] - P[o + 25]) * u[6]

@@ -10,12 +10,22 @@ so that the total potential energy is ``0.5 * phi.sum()``. In (1) the self term
 vanishes because x_j - x_i = 0; with eps = 0 a pair at distance 0 (the self
 term, or two coincident bodies) contributes nothing, as in the kernel.
 
-Written for speed as well as truth: the (i, j) plane is cut into blocks of
-``block_i x block_j`` pairs whose temporaries (8 arrays of that size, 1 MiB)
-stay in the L2 cache; every operation is a whole-block numpy call (no Python
-loop over particles), and row blocks run on a small thread pool because numpy
-releases the GIL inside its loops. Differences x_j - x_i are formed exactly
-as the kernel forms them (no |x|^2 expansion, which cancels for close pairs).
+Written for speed as well as truth. The (i, j) plane is cut into square
+blocks of BLOCK x BLOCK pairs, and each block pair I < J is evaluated once,
+Newton's third law giving both sides: the terms w_ij (x_j - x_i) computed for
+the bodies of I are, weighted by m_i instead of m_j, minus those of J, so each
+distance, square root and division serves two interactions. Every operation
+is a whole-block numpy call (no Python loop over particles), the per-block
+sums are BLAS matrix-vector products, and the row blocks are shared out to a
+thread pool (numpy releases the GIL inside its loops), each thread adding
+into its own accumulator; the accumulators are added in a fixed order, so the
+result does not depend on timing. 3-vectors are handled as (3, bi, bj) arrays
+and blocks are as large as they are (256 x 256: 8 temporaries of 0.5 MiB) so
+that each call runs long enough for the threads to overlap (measured on the
+2-core machine at N = 16384: 0.40 G interactions/s with 2 threads, 0.22 with
+one; 128 x 128 blocks, or one call per component, serialize on the GIL). Differences
+x_j - x_i are formed exactly as the kernel forms them (no |x|^2 expansion,
+which cancels for close pairs); only the order of the sums differs.
 """
 from __future__ import annotations
 
@@ -24,8 +34,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-BLOCK_I = 32
-BLOCK_J = 512
+BLOCK = 256
 
 
 def _masses(mass, n: int) -> np.ndarray:
@@ -37,52 +46,53 @@ def _masses(mass, n: int) -> np.ndarray:
     return m
 
 
-def _rows(kind: str, xt: np.ndarray, m: np.ndarray, eps2: float, i0: int, i1: int,
-          block_j: int) -> np.ndarray:
-    """Accelerations (kind="a", shape (bi, 3)) or potential sums (kind="phi", (bi,))
-    for bodies i0:i1 against all bodies, in blocks of ``block_j`` columns."""
+def _row_block(kind: str, xt: np.ndarray, m: np.ndarray, eps2: float, i0: int, block: int,
+               acc: np.ndarray) -> None:
+    """Add to ``acc`` every term between bodies I = i0:i0+block and J >= I (block pairs
+    I, J with J from I to the end), for both sides. kind "a": acc (3, n) gets
+    sum_j m_j w_ij (x_j - x_i) with w = r^-3; kind "phi": acc (n,) gets sum_j m_j / r.
+    Few, large numpy calls per block (3-vectors as one (3, bi, bj) array), so that
+    threads spend little time holding the GIL."""
     n = xt.shape[1]
+    i1 = min(n, i0 + block)
     bi = i1 - i0
     # x_i repeated along rows: subtracting two full arrays is faster (1.4x here)
     # than subtracting a broadcast column
-    xi = np.ascontiguousarray(np.broadcast_to(xt[:, i0:i1, None], (3, bi, block_j)))
-    bufs = np.empty((5, bi * block_j))                       # dx, dy, dz, r2, w
-    full = bufs.reshape(5, bi, block_j)
-    acc = np.zeros((bi, 3)) if kind == "a" else np.zeros(bi)
-    for j0 in range(0, n, block_j):
-        j1 = min(n, j0 + block_j)
+    xi = np.ascontiguousarray(np.broadcast_to(xt[:, i0:i1, None], (3, bi, block)))
+    bufs = np.empty((5, bi * block))                         # dx, dy, dz, r2, w
+    mi = m[i0:i1]
+    for j0 in range(i0, n, block):
+        j1 = min(n, j0 + block)
         bj = j1 - j0
-        views = full if bj == block_j else bufs[:, :bi * bj].reshape(5, bi, bj)
+        views = bufs[:, :bi * bj].reshape(5, bi, bj)
         d, r2, w = views[:3], views[3], views[4]
-        dx, dy, dz = d
-        for k in range(3):
-            np.subtract(xt[k, None, j0:j1], xi[k, :, :bj], out=d[k])  # x_j - x_i
-        np.multiply(dx, dx, out=r2)
-        np.multiply(dy, dy, out=w)                           # w: scratch until sqrt
-        r2 += w
-        np.multiply(dz, dz, out=w)
-        r2 += w
+        np.subtract(xt[:, None, j0:j1], xi[:, :, :bj], out=d)   # x_j - x_i
+        np.einsum("kij,kij->ij", d, d, out=r2)
         r2 += eps2
         np.sqrt(r2, out=w)
         if kind == "a":
             w *= r2                                          # r^3
         if eps2 > 0:
-            np.divide(m[None, j0:j1], w, out=w)              # m_j / r^3 or m_j / r
-        else:                                                # r = 0 (self term) adds 0
-            np.divide(m[None, j0:j1], w, out=w, where=w > 0)
+            np.divide(1.0, w, out=w)                         # r^-3 or r^-1
+        else:                                                # r = 0 (i == j, coincident): 0
+            np.divide(1.0, w, out=w, where=w > 0)
+        mj = m[j0:j1]
+        diagonal = j0 == i0
         if kind == "a":
-            acc += np.einsum("ij,kij->ik", w, d)
+            np.multiply(d, w, out=d)                         # w_ij (x_j - x_i)
+            acc[:, i0:i1] += d @ mj
+            if not diagonal:                                 # the pair seen from j
+                acc[:, j0:j1] -= mi @ d
         else:
-            lo, hi = max(i0, j0), min(i1, j1)                # j == i lies in this block
-            if lo < hi:
-                k = np.arange(lo, hi)
-                w[k - i0, k - j0] = 0.0
-            acc += w.sum(axis=1)
-    return acc
+            if diagonal:
+                np.fill_diagonal(w, 0.0)                     # no j == i term
+            acc[i0:i1] += w @ mj
+            if not diagonal:
+                acc[j0:j1] += mi @ w
 
 
-def _blocked(kind: str, position, mass, eps: float, block_i: int, block_j: int,
-             threads: int | None, rows: tuple[int, int] | None) -> tuple[np.ndarray, np.ndarray]:
+def _blocked(kind: str, position, mass, eps: float, block: int,
+             threads: int | None) -> tuple[np.ndarray, np.ndarray]:
     x = np.asarray(position, dtype=np.float64)
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"position must have shape (n, 3), got {x.shape}")
@@ -90,36 +100,38 @@ def _blocked(kind: str, position, mass, eps: float, block_i: int, block_j: int,
     m = _masses(mass, n)
     xt = np.ascontiguousarray(x.T)                           # (3, n): rows for broadcasting
     eps2 = float(eps) ** 2
-    r0, r1 = (0, n) if rows is None else (max(0, rows[0]), min(n, rows[1]))
-    starts = list(range(r0, r1, block_i))
-    threads = threads or min(os.cpu_count() or 1, 8)
+    starts = list(range(0, n, block))
+    threads = max(1, min(threads or os.cpu_count() or 1, 8, len(starts)))
+    shape = (3, n) if kind == "a" else (n,)
+    accs = [np.zeros(shape) for _ in range(threads)]
 
-    def row_block(i0):
-        return _rows(kind, xt, m, eps2, i0, min(r1, i0 + block_i), block_j)
+    def work(t):                           # thread t: row blocks t, t + threads, ...
+        for i0 in starts[t::threads]:      # (row block b has len(starts) - b block pairs:
+            _row_block(kind, xt, m, eps2, i0, block, accs[t])   # interleaving balances)
 
-    if threads > 1 and len(starts) > 1:
+    if threads > 1:
         with ThreadPoolExecutor(threads) as pool:
-            parts = list(pool.map(row_block, starts))
+            list(pool.map(work, range(threads)))
     else:
-        parts = [row_block(i0) for i0 in starts]
-    out = np.concatenate(parts) if parts else np.zeros((0, 3) if kind == "a" else 0)
-    return out, m[r0:r1]
+        work(0)
+    out = accs[0]
+    for a in accs[1:]:
+        out += a
+    return (out.T if kind == "a" else out), m
 
 
-def accelerations(position, G: float, eps: float, mass, *, rows: tuple[int, int] | None = None,
-                  block_i: int = BLOCK_I, block_j: int = BLOCK_J,
+def accelerations(position, G: float, eps: float, mass, *, block: int = BLOCK,
                   threads: int | None = None) -> np.ndarray:
-    """Equation (1): (n, 3) float64, or only bodies rows[0]:rows[1] (against all bodies).
-    ``mass`` is a scalar or (n,); ``threads`` defaults to the CPU count (at most 8)."""
-    a, _ = _blocked("a", position, mass, eps, block_i, block_j, threads, rows)
+    """Equation (1) for every body: (n, 3) float64. ``mass`` is a scalar or (n,);
+    ``threads`` defaults to the CPU count (at most 8)."""
+    a, _ = _blocked("a", position, mass, eps, block, threads)
     return float(G) * a
 
 
-def potential(position, G: float, eps: float, mass, *, rows: tuple[int, int] | None = None,
-              block_i: int = BLOCK_I, block_j: int = BLOCK_J,
+def potential(position, G: float, eps: float, mass, *, block: int = BLOCK,
               threads: int | None = None) -> np.ndarray:
-    """Equation (2): (n,) float64 (or rows[0]:rows[1]); total potential energy = 0.5 * sum."""
-    s, m = _blocked("phi", position, mass, eps, block_i, block_j, threads, rows)
+    """Equation (2) for every body: (n,) float64; total potential energy = 0.5 * sum."""
+    s, m = _blocked("phi", position, mass, eps, block, threads)
     return -float(G) * m * s
 
 

@@ -1,0 +1,108 @@
+"""`streamsim bench throughput|accuracy|stress --quick` through the CLI into tmp_path: the
+files and tables they write, the convergence orders, bounded against growing energy
+errors. No assertion on wall-clock times. The long versions (the commands' default sizes)
+are marked slow: python -m pytest -m slow."""
+import json
+
+import pytest
+
+from streamsim.cli import main
+from streamsim.outputs import read_csv
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def bench(tmp_path, *args):
+    return main(["bench", *args, "--out", str(tmp_path)])
+
+
+@pytest.fixture(scope="module")
+def throughput(tmp_path_factory):
+    out = tmp_path_factory.mktemp("throughput")
+    assert bench(out, "throughput", "--quick") == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def accuracy(tmp_path_factory):
+    out = tmp_path_factory.mktemp("accuracy")
+    assert bench(out, "accuracy", "--quick") == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def stress(tmp_path_factory):
+    out = tmp_path_factory.mktemp("stress")
+    assert bench(out, "stress", "--quick") == 0
+    return out
+
+
+def test_throughput_writes_rows_per_size_with_a_skip_ratio(throughput):
+    r = json.loads((throughput / "throughput.json").read_text())
+    assert [s["log2_n"] for s in r["sizes"]] == [12, 14]
+    for s in r["sizes"]:
+        for side in ("engine", "numpy"):
+            assert s[side]["particle_steps_per_s"]["median"] > 0
+            assert s[side]["gbps"]["median"] > 0
+            assert 0 < s[side]["resting_fraction"] < 1          # a fountain with a resting layer
+        assert s["triad"]["gbps"]["median"] > 0
+        assert s["fraction_of_triad"]["median"] > 0 and s["ratio_to_numpy"]["median"] > 0
+        assert s["skip"]["ratio"]["median"] > 0
+        assert s["skip"]["bit_identical"]                        # engine == hand-written kernel
+        assert s["engine"]["bytes_per_particle_step"] == 72      # position, velocity, age, ...
+    assert r["build"]["cold_s_median"] > 0 and r["build"]["warm_s_median"] > 0
+    table = (throughput / "throughput.md").read_text()
+    assert "| 2^12 |" in table and "| 2^14 |" in table and "skip ratio" in table
+
+
+def test_accuracy_writes_csv_png_and_observed_orders(accuracy):
+    rows = read_csv(accuracy / "accuracy.csv")
+    assert len(rows) == 4 * 5 * 2 * 3                  # problems x integrators x precisions x dt
+    assert {r["problem"] for r in rows} == {"oscillator", "kepler", "attractor", "projectile"}
+    assert all(float(r["wall_s"]) > 0 for r in rows)
+    assert any(r["pareto"] == "True" for r in rows)
+    assert (accuracy / "accuracy.png").read_bytes()[:8] == PNG
+    r = json.loads((accuracy / "accuracy.json").read_text())
+    theory = {"euler": 1, "symplectic_euler": 1, "leapfrog": 2, "yoshida4": 4, "rk4": 4}
+    for name, order in theory.items():
+        for problem in ("oscillator", "projectile"):
+            got = r["orders"][name][problem]["opencl"]
+            assert got is not None and abs(got - order) <= 0.2, (name, problem, got)
+    # the orbits at --quick's coarse dt: rk4 is still pre-asymptotic there (4.2 on the
+    # two-body orbit; 4.04 at the default sizes), the symplectic methods are not
+    for name in ("leapfrog", "yoshida4"):
+        for problem in ("kepler", "attractor"):
+            got = r["orders"][name][problem]["opencl"]
+            assert got is not None and abs(got - theory[name]) <= 0.2, (name, problem, got)
+
+
+def test_stress_files_and_bounded_against_growing_energy_error(stress):
+    for name in ("stress.json", "stress.md", "stress_long.csv", "stress_dt.csv"):
+        assert (stress / name).stat().st_size > 0, name
+    for name in ("stress_long.png", "stress_dt.png"):
+        assert (stress / name).read_bytes()[:8] == PNG, name
+    r = json.loads((stress / "stress.json").read_text())
+    runs = {(x["integrator"], x["precision"], x["compensated"]): x for x in r["long_runs"]}
+    leap = runs[("leapfrog", "float64", False)]
+    assert leap["energy_error_max"] < 1e-3
+    assert leap["growth_last_over_first"] < 1.5                 # bounded
+    euler = dict(runs[("euler", "float64", False)]["series"])
+    first_orbit = max(e for s, e in euler.items() if s <= 500)
+    assert euler[max(euler)] > 3 * first_orbit                  # grows
+    assert runs[("rk4", "float64", False)]["growth_last_over_first"] > 3    # drifts
+    # the dt sweep and the pre-run check agree: every blow-up was refused beforehand
+    for s in r["dt_sweep_summary"]:
+        assert s["blow_ups_not_refused"] == [], s
+    cli = r["cli"]
+    assert cli["refused"]["exit"] == 2 and cli["refused"]["suggested_dt"] == 1.0
+    assert cli["allow_unstable"]["exit"] == 3
+    assert cli["inject_nan"]["exit"] == 3 and cli["inject_nan"]["within_one_interval"]
+    assert cli["inject_nan"]["last_snapshot"]["finite"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["throughput", "accuracy", "stress"])
+def test_full_benchmark(tmp_path, command):
+    """The default sizes: minutes each (2^22 particles, 10^6-step runs)."""
+    assert bench(tmp_path, command) == 0
+    assert any(p.suffix == ".json" for p in tmp_path.iterdir())
