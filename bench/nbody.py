@@ -16,7 +16,7 @@ accelerations array against OpenCL float64 (itself checked against numpy).
 numpy computes all N^2 accelerations too, but with Newton's third law (each
 pair's distance and r^-3 serve both bodies, see streamsim/reference/nbody.py),
 which a gather cannot use; its rate is still counted as N^2 interactions per
-evaluation. At large N it is slow (about 11 s at N = 65536), so it is timed
+evaluation. At large N it is slow (11-18 s at N = 65536 here), so it is timed
 only in the rounds that fit in --numpy-seconds (at least one; the table gives
 the count), and warmed up on the first 1024 bodies rather than the full set.
 """

@@ -7,12 +7,12 @@
 #define STREAMSIM_COLLIDE_H
 #include "common.h"
 
-inline void respond(real3 *v, real3 m, real restitution, real friction) {
+// Branch-free (selects, not ifs), so that PoCL vectorizes the per-particle loop.
+inline void respond(real3 *v, real3 m, bool hit, real restitution, real friction) {
     real vn = dot3(*v, m);
-    if (vn < R(0.0)) {
-        real3 vt = *v - vn * m;
-        *v = (R(1.0) - friction) * vt - (restitution * vn) * m;
-    }
+    real3 vt = *v - vn * m;
+    real3 bounced = (R(1.0) - friction) * vt - (restitution * vn) * m;
+    *v = (hit && vn < R(0.0)) ? bounced : *v;
 }
 
 inline void collide_particle(real3 *x, real3 *v, __constant real *P) {
@@ -21,10 +21,9 @@ inline void collide_particle(real3 *x, real3 *v, __constant real *P) {
         const int o = P_PLANES + 8 * k;
         real3 n = PARAM3(P, o + 3);
         real d = dot3(*x - PARAM3(P, o), n);     // signed distance, < 0 inside the wall
-        if (d < R(0.0)) {
-            *x = *x - d * n;
-            respond(v, n, P[o + 6], P[o + 7]);
-        }
+        bool hit = d < R(0.0);
+        *x = hit ? *x - d * n : *x;
+        respond(v, n, hit, P[o + 6], P[o + 7]);
     }
 #endif
 #if N_SPHERES > 0
@@ -34,11 +33,10 @@ inline void collide_particle(real3 *x, real3 *v, __constant real *P) {
         real radius = P[o + 3], side = P[o + 4]; // side +1: keep outside; -1: keep inside
         real3 r = *x - centre;
         real dist = norm3(r);
-        if (side * (radius - dist) > R(0.0)) {
-            real3 m = dist > R(0.0) ? r / dist : (real3)(R(0.0), R(1.0), R(0.0));
-            *x = centre + radius * m;
-            respond(v, side * m, P[o + 5], P[o + 6]);
-        }
+        bool hit = side * (radius - dist) > R(0.0);
+        real3 m = dist > R(0.0) ? r / dist : (real3)(R(0.0), R(1.0), R(0.0));
+        *x = hit ? centre + radius * m : *x;
+        respond(v, side * m, hit, P[o + 5], P[o + 6]);
     }
 #endif
 }

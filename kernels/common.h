@@ -35,10 +35,28 @@ typedef float4 real4;
 #endif
 #define TWO_PI R(6.283185307179586)
 
+// sqrt and floor as compiler intrinsics where the compiler is clang (PoCL): PoCL's
+// library sqrt/floor are calls it never inlines, and a call in a per-particle kernel
+// stops the work-item loop from vectorizing. The intrinsics are the IEEE operations
+// (sqrt correctly rounded), so results do not change.
+#if defined(__clang__)
+#ifdef REAL_IS_DOUBLE
+#define SQRT(x) __builtin_sqrt(x)
+#define FLOOR(x) __builtin_floor(x)
+#else
+#define SQRT(x) __builtin_sqrtf(x)
+#define FLOOR(x) __builtin_floorf(x)
+#endif
+#else
+#define SQRT(x) sqrt(x)
+#define FLOOR(x) floor(x)
+#endif
+#define MAX0(x) ((x) > R(0.0) ? (x) : R(0.0))
+
 // Dot product in a fixed order (x, then y, then z), so numpy can repeat it
 // op for op; the builtin dot() may reorder or fuse.
 inline real dot3(real3 a, real3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-inline real norm3(real3 a) { return sqrt(dot3(a, a)); }
+inline real norm3(real3 a) { return SQRT(dot3(a, a)); }
 inline real3 cross3(real3 a, real3 b) {
     return (real3)(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
 }

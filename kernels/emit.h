@@ -23,13 +23,13 @@ inline void emit_particle(uint id, real3 *x, real3 *v, real3 *c, real *age, real
 #if defined(EMIT_POINT)
     *x = centre;
 #elif defined(EMIT_DISC)
-    real rad = P[o + 9] * sqrt(u0), ca, sa;               // uniform over the disc area
+    real rad = P[o + 9] * SQRT(u0), ca, sa;               // uniform over the disc area
     sincos_turns(u1, &ca, &sa);
     *x = centre + (rad * ca) * PARAM3(P, o + 3) + (rad * sa) * PARAM3(P, o + 6);
 #elif defined(EMIT_BOX)
     *x = centre + (real3)(u0 - R(0.5), u1 - R(0.5), u2 - R(0.5)) * PARAM3(P, o + 10);
 #elif defined(EMIT_SPHERE)
-    real z = R(1.0) - R(2.0) * u0, s = sqrt(fmax(R(0.0), R(1.0) - z * z)), cp, sp;
+    real z = R(1.0) - R(2.0) * u0, s = SQRT(MAX0(R(1.0) - z * z)), cp, sp;
     sincos_turns(u1, &cp, &sp);
     *x = centre + P[o + 9] * (real3)(s * cp, s * sp, z);  // uniform on the shell
 #else
@@ -37,7 +37,7 @@ inline void emit_particle(uint id, real3 *x, real3 *v, real3 *c, real *age, real
 #endif
     // direction uniform over the cone's solid angle: cos(theta) uniform in [cos(alpha), 1]
     real cos_t = R(1.0) - u3 * (R(1.0) - P[o + 22]);
-    real sin_t = sqrt(fmax(R(0.0), R(1.0) - cos_t * cos_t));
+    real sin_t = SQRT(MAX0(R(1.0) - cos_t * cos_t));
     real cv, sv;
     sincos_turns(u4, &cv, &sv);
     real3 dir = cos_t * PARAM3(P, o + 13)

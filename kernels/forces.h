@@ -21,7 +21,7 @@ inline real3 accel_position(real3 x, __constant real *P) {
         const int o = P_ATTRACTORS + 5 * k;
         real3 d = PARAM3(P, o) - x;
         real r2 = dot3(d, d) + P[o + 4];
-        a += (P[o + 3] / (r2 * sqrt(r2))) * d;
+        a += (P[o + 3] / (r2 * SQRT(r2))) * d;
     }
 #endif
 #if N_VORTICES > 0

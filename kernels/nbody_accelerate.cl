@@ -24,8 +24,11 @@
 // TILE, VW, NBODY_PORTABLE (see nbody.h, which also says why the loop is
 // written as it is for PoCL).
 //
-// Cost: per pair 3 sub, 3 FMA for r^2, r^-3 (AVX-512: rsqrt14 + 5 FMA-unit ops,
-// see nbody.h), 3 FMA to accumulate; the 20-flop convention counts each pair
+// Cost per 16 float pairs (one vector iteration): 3 sub, 3 FMA for r^2, r^-3
+// (AVX-512: rsqrt14 + 6 multiply/FMA, see nbody.h), 3 FMA to accumulate: 16
+// vector instructions on two FMA ports, ~10 cycles (llvm-mca icelake-server),
+// which is what bounds the kernel (up to ~9-10 G pairs/s on the 2-core
+// AVX-512 machine when it is quiet). The 20-flop convention counts each pair
 // as 20 flops whatever the instructions.
 #include "common.h"
 #include "nbody.h"

@@ -39,7 +39,7 @@ inline real uniform24(uint r) { return (real)(r >> 8) * R(5.9604644775390625e-08
 #define SINCOS_TERMS 11
 inline void sincos_turns(real u, real *c, real *s) {
     real q = u * R(4.0);
-    real k = floor(q);
+    real k = FLOOR(q);
     real t = (q - k) * R(1.5707963267948966);
     real t2 = t * t, cs = R(1.0), sn = R(1.0);
 #pragma unroll

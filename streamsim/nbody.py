@@ -107,8 +107,8 @@ class NBodyAccelerate(_NBodyPass):
     """a_i = G sum_j m_j (x_j - x_i) / (|x_j - x_i|^2 + eps^2)^(3/2) into scratch "acceleration".
 
     Arguments (kernels/nbody_accelerate.cl): n, G, eps^2, mass, position, [mass_of],
-    acceleration. float32 accelerations are within ~1e-7 (norm-relative) of float64
-    for Plummer spheres up to N = 65536 (tests/test_nbody_accel.py, bench/nbody.py).
+    acceleration. float32 accelerations are within 1-3e-7 (norm-relative) of float64
+    for Plummer spheres of N = 1000 to 65536 (tests/test_nbody_accel.py, bench/nbody.py).
     """
     name: str = "nbody_accelerate"
     reads: tuple = ("position",)
