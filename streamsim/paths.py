@@ -1,7 +1,8 @@
 """Where the OpenCL kernels and bundled scenes live.
 
-In a source checkout (and an editable install) they are the top-level
-``kernels/`` and ``scenes/`` folders; nothing is copied.
+They are the top-level ``kernels/`` and ``scenes/`` folders of the checkout,
+read in place: streamsim is installed editable (``pip install -e .``, as the
+README says), so nothing is copied and an edited kernel is picked up at once.
 """
 from pathlib import Path
 
