@@ -256,4 +256,22 @@ inline void nbody_fill_tile(__local vec *tx, __local vec *ty, __local vec *tz, _
     }
 }
 
+
+// The common start of both gather kernels: the tile arrays, body i (clamped for the
+// work-items past n, which still help copy tiles), its position broadcast to every
+// lane, and a null mass pointer when masses are equal.
+#ifdef PER_BODY_MASS
+#define NBODY_NULL_MASS
+#else
+#define NBODY_NULL_MASS __global const real *mass_of = 0;
+#endif
+#define NBODY_PROLOGUE                                                                   \
+    NBODY_NULL_MASS                                                                      \
+    __local vec tx[NT], ty[NT], tz[NT], tw[NT];                                          \
+    const uint lid = get_local_id(0), lsz = get_local_size(0);                           \
+    const uint i = get_global_id(0);                                                     \
+    const uint ii = i < n ? i : n - 1;                                                   \
+    const vec xi = position[3 * ii], yi = position[3 * ii + 1], zi = position[3 * ii + 2]; \
+    const vec e2 = eps2;
+
 #endif

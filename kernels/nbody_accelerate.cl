@@ -71,15 +71,7 @@ __kernel void nbody_accelerate(const uint n, const real G, const real eps2, cons
                                __global const real *mass_of,
 #endif
                                __global real *acceleration) {
-#ifndef PER_BODY_MASS
-    __global const real *mass_of = 0;
-#endif
-    __local vec tx[NT], ty[NT], tz[NT], tw[NT];
-    const uint lid = get_local_id(0), lsz = get_local_size(0);
-    const uint i = get_global_id(0);
-    const uint ii = i < n ? i : n - 1;
-    const vec xi = position[3 * ii], yi = position[3 * ii + 1], zi = position[3 * ii + 2];
-    const vec e2 = eps2;
+    NBODY_PROLOGUE
     vec ax = 0, ay = 0, az = 0;
 #ifdef COMPENSATED
     vec cx = 0, cy = 0, cz = 0;

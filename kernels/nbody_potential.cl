@@ -40,15 +40,7 @@ __kernel void nbody_potential(const uint n, const real G, const real eps2, const
                               __global const real *mass_of,
 #endif
                               __global real *potential) {
-#ifndef PER_BODY_MASS
-    __global const real *mass_of = 0;
-#endif
-    __local vec tx[NT], ty[NT], tz[NT], tw[NT];
-    const uint lid = get_local_id(0), lsz = get_local_size(0);
-    const uint i = get_global_id(0);
-    const uint ii = i < n ? i : n - 1;
-    const vec xi = position[3 * ii], yi = position[3 * ii + 1], zi = position[3 * ii + 2];
-    const vec e2 = eps2;
+    NBODY_PROLOGUE
     const ivec self = (ivec)ii;
     vec acc = 0;
 #ifdef COMPENSATED

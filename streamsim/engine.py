@@ -155,6 +155,14 @@ class Simulation:
             arrays["mass"] = self.mass
         return arrays
 
+    @property
+    def particle_mass(self):
+        """Each particle's mass: the per-body array, or one number for all."""
+        if self.mass is not None:
+            return self.mass
+        return self.plan.mass_each if self.plan.mass_each is not None else \
+            self.scene.particles.mass
+
     def restore(self, arrays: dict[str, np.ndarray], steps_done: int) -> None:
         """Load a saved state (a snapshot) and the step it was taken at."""
         missing = [s.name for s in self.plan.attributes if s.name not in arrays]

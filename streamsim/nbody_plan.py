@@ -162,8 +162,8 @@ def nbody_plan(scene: Scene, precision: str) -> Plan | None:
     plan = Plan(scene, precision, attributes, passes, prologue=prologue,
                 notes=[f"all-pairs gather: {integrator.force_evaluations} per step "
                        f"({n * n} pair interactions each)"],
-                extra_diagnostics=diagnostics, initial_state=lambda: dict(initial))
-    plan.mass_each = mass_each
+                extra_diagnostics=diagnostics, initial_state=lambda: dict(initial),
+                mass_each=None if per_body else mass_each)
     return plan
 
 

@@ -4,6 +4,7 @@ never leaves a half-written file; a reader sees the old file or the new one.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -18,15 +19,19 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 
-def atomic_write_bytes(path, data: bytes) -> None:
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside ``path``; when the block ends without an error the
+    file is fsynced and renamed over ``path``, otherwise removed. For writers that need
+    a file name (imageio, ffmpeg); ``atomic_write_bytes`` is the in-memory case."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.fchmod(fd, 0o666 & ~_UMASK)          # mkstemp makes 0600; outputs are ordinary files
+    os.close(fd)
     try:
-        os.fchmod(fd, 0o666 & ~_UMASK)          # mkstemp makes 0600; outputs are ordinary files
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
+        yield Path(tmp)
+        with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
@@ -35,6 +40,11 @@ def atomic_write_bytes(path, data: bytes) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+def atomic_write_bytes(path, data: bytes) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def atomic_write_text(path, text: str) -> None:

@@ -35,6 +35,9 @@ class Plan:
     extra_diagnostics: Callable | None = None
     # a family that builds its own initial state (N-body generators, SPH setups)
     initial_state: Callable[[], dict] | None = None
+    # every particle's mass when masses are equal and not the scene's particles.mass
+    # (an N-body generator's M / N); per-body masses are the constant attribute "mass"
+    mass_each: float | None = None
 
     def bytes_per_particle_step(self, state_like) -> int:
         return sum(p.bytes_per_particle(state_like) for p in self.passes)

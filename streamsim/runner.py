@@ -89,14 +89,15 @@ def library_versions() -> dict:
 class Progress:
     """A tqdm bar on a terminal; plain lines (every ~10%) in a log."""
 
-    def __init__(self, total: int, initial: int, quiet: bool, log):
+    def __init__(self, total: int, initial: int, quiet: bool, log, unit: str = "step"):
         self.total, self.done, self.log, self.bar = total, initial, log, None
+        self.unit = unit
         self.quiet = quiet
         self.next_line = initial + max(1, total // 10)
         self.t0 = time.perf_counter()
         if not quiet and sys.stderr.isatty():
             from tqdm import tqdm
-            self.bar = tqdm(total=total, initial=initial, unit="step", file=sys.stderr,
+            self.bar = tqdm(total=total, initial=initial, unit=unit, file=sys.stderr,
                             dynamic_ncols=True)
 
     def update(self, n: int, **info) -> None:
@@ -107,8 +108,8 @@ class Progress:
                 self.bar.set_postfix(info, refresh=False)
         elif not self.quiet and (self.done >= self.next_line or self.done == self.total):
             rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
-            self.log(f"step {self.done}/{self.total} ({100 * self.done / max(self.total, 1):.0f}%), "
-                     f"{rate:.1f} steps/s")
+            self.log(f"{self.unit} {self.done}/{self.total} "
+                     f"({100 * self.done / max(self.total, 1):.0f}%), {rate:.1f} {self.unit}s/s")
             self.next_line = self.done + max(1, self.total // 10)
 
     def close(self):
@@ -125,14 +126,13 @@ class Run:
     log: object = print
     rows: list = field(default_factory=list)
 
-    def _columns(self, sim) -> list[str]:
+    def _columns(self) -> list[str]:
         extra = self.sim.plan.extra_diagnostics
         return BASE_COLUMNS + (list(extra.columns) if extra is not None else [])
 
     def diagnostics_row(self, arrays) -> dict:
         sim = self.sim
-        mass = arrays.get("mass", self.scene.particles.mass)
-        row = base_diagnostics(arrays, mass, sim.steps_done, sim.time)
+        row = base_diagnostics(arrays, sim.particle_mass, sim.steps_done, sim.time)
         extra = sim.plan.extra_diagnostics
         if extra is not None:
             row.update(extra(sim, arrays))
@@ -169,7 +169,7 @@ class Run:
                   step=self.sim.steps_done, time=self.sim.time)
 
     def write_diagnostics(self) -> None:
-        write_csv(self.out / "diagnostics.csv", self._columns(self.sim), self.rows)
+        write_csv(self.out / "diagnostics.csv", self._columns(), self.rows)
 
     def execute(self, renderer=None) -> dict:
         sim, scene = self.sim, self.scene

@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SceneError
+from ..outputs import atomic_path
 
 FRAME_PATTERN = "frame_{:05d}.png"
 
@@ -26,30 +26,13 @@ def frame_path(folder, index: int) -> Path:
     return Path(folder) / FRAME_PATTERN.format(index)
 
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-
-
-def _atomic_target(path: Path):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.fchmod(fd, 0o666 & ~_UMASK)     # mkstemp makes 0600; frames are ordinary files
-    os.close(fd)
-    return Path(tmp)
-
-
 def write_png(path, img: np.ndarray) -> Path:
     """Write an (H, W, 3|4) uint8 image as PNG, atomically."""
     import imageio.v3 as iio
 
     path = Path(path)
-    tmp = _atomic_target(path)
-    try:
+    with atomic_path(path) as tmp:
         iio.imwrite(tmp, np.asarray(img, np.uint8), extension=".png")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path
 
 
@@ -82,8 +65,7 @@ def write_video(path, frames, fps: float = 30.0) -> Path:
     suffix = path.suffix.lower()
     if suffix not in (".mp4", ".gif"):
         raise SceneError(f"render: video must end in .mp4 or .gif, got {path.name}")
-    tmp = _atomic_target(path)
-    try:
+    with atomic_path(path) as tmp:
         if suffix == ".mp4":
             writer = iio2.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264",
                                      pixelformat="yuv420p", macro_block_size=1, quality=8)
@@ -98,10 +80,6 @@ def write_video(path, frames, fps: float = 30.0) -> Path:
                 count += 1
         if count == 0:
             raise SceneError(f"render: no frames for {path.name}")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path
 
 

@@ -33,7 +33,7 @@ SAVED = ("position", "velocity", "density", "velocity_prev", "density_prev")
 
 def _snapshot(sim: SPHSimulation, path: Path) -> None:
     s = sim.state()
-    sim._check_finite(s)                    # before writing: the last snapshot stays good
+    sim.check_finite(s)                    # before writing: the last snapshot stays good
     write_npz(path, {k: s[k] for k in SAVED}, step=sim.steps, time=sim.time, dt=sim.dt)
 
 
@@ -78,7 +78,7 @@ def run_sph(run, resume: bool, versions: dict) -> dict:
     first = sim.steps
     from ..runner import Progress
     progress = Progress(cap if cap is not None else int(round(t_end / interval)), 0, run.quiet,
-                        run.log)
+                        run.log, unit="step" if cap is not None else "sample")
     status = "finished"
     t0 = time.perf_counter()
     try:
@@ -113,7 +113,7 @@ def run_sph(run, resume: bool, versions: dict) -> dict:
                 "grid_passes": sim.grid.passes()}
         write_json(out / "run.json", info)
     s = sim.state()
-    sim._check_finite(s)
+    sim.check_finite(s)
     write_npz(out / "final.npz", s, step=sim.steps, time=sim.time, dt=sim.dt)
     if sim.config.kind == "dambreak":
         times = np.array([float(r["time"]) for r in rows])

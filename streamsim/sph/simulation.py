@@ -176,7 +176,7 @@ class SPHSimulation:
         """live, kinetic energy [J (2D: J/m)], surge front x [m], max |rho/rho0 - 1|,
         fluid particles outside the grid box (clamped) and outside the tank walls."""
         s = state or self.state()
-        self._check_finite(s)
+        self.check_finite(s)
         f = s["fluid"]
         x, v, rho = s["position"][f], s["velocity"][f], s["density"][f]
         p = self.params
@@ -193,7 +193,7 @@ class SPHSimulation:
             "left_tank": int(np.count_nonzero(~in_tank)),
         }
 
-    def _check_finite(self, s: dict) -> None:
+    def check_finite(self, s: dict) -> None:
         for name in ("position", "velocity", "density"):
             a = s[name].reshape(self.n, -1)
             bad = ~np.all(np.isfinite(a), axis=1)
@@ -203,7 +203,7 @@ class SPHSimulation:
                                      step=self.steps, index=i, attribute=name)
 
     def _raise_nonfinite(self):
-        self._check_finite(self.state())
+        self.check_finite(self.state())
         raise NumericalError(f"SPH step {self.steps}: time step {self._dt_host[0]!r} "
                              "(non-finite acceleration or density rate)", step=self.steps)
 

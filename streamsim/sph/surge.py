@@ -7,31 +7,18 @@ as digitised in PySPH (pysph/examples/db_exp_data.py, BSD licence).
 """
 from __future__ import annotations
 
+import io
 import math
-import os
-import tempfile
 
 import numpy as np
+
+from ..outputs import atomic_write_bytes, atomic_write_text
 
 # (T, Z): Martin & Moyce 1952, Phil. Trans. R. Soc. A 244, 312, Fig. 3, n^2 = 2, a = 2.25 in.
 MARTIN_MOYCE = np.array([
     (0.832, 1.217), (1.219, 1.474), (1.997, 2.292), (2.547, 2.995), (3.345, 4.134),
     (4.034, 4.944), (4.418, 5.881), (5.091, 6.980), (5.685, 7.945), (6.306, 8.966),
     (6.822, 9.986), (7.439, 10.963), (8.031, 11.977), (8.633, 13.005), (9.237, 13.970)])
-
-
-def _atomic_write(path: str, write) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.splitext(path)[1])
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def dimensionless(times, fronts, a: float, g: float = 9.81):
@@ -49,7 +36,7 @@ def write_surge_front(csv_path: str, png_path: str | None, times, fronts,
     T, Z = dimensionless(times, fronts, a, g)
     lines = ["time_s,front_m,T,Z"] + [f"{t:.6g},{f:.6g},{tt:.6g},{z:.6g}"
                                       for t, f, tt, z in zip(times, fronts, T, Z)]
-    _atomic_write(csv_path, lambda fh: fh.write(("\n".join(lines) + "\n").encode()))
+    atomic_write_text(csv_path, "\n".join(lines) + "\n")
     if png_path is None:
         return
     import matplotlib
@@ -71,4 +58,6 @@ def write_surge_front(csv_path: str, png_path: str | None, times, fronts,
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    _atomic_write(png_path, lambda fh: fig.savefig(fh, format="png"))
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    atomic_write_bytes(png_path, buf.getvalue())
