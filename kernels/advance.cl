@@ -2,7 +2,8 @@
 // forces are all local. Each particle's state is read once and written once
 // per step, which is what makes the step memory-bound at the triad's rate.
 // The operations are those of emit.cl, integrate.cl and collide.cl in that
-// order, so the fused and unfused plans give bit-identical results.
+// order, so the fused and unfused plans give bit-identical results. Each work-item
+// advances LANES particles (lanes.h).
 #include "particle_io.h"
 #ifdef HAS_EMITTER
 #include "emit.h"
@@ -18,25 +19,31 @@ __kernel void advance(const uint n, const real dt, __constant real *P SEED_ARGS,
                       CARRY_IN LIFE_IN,
                       __global real *restrict position_dst, __global real *restrict velocity_dst
                       CARRY_OUT LIFE_OUT) {
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    real3 x = LOAD3(position_src, i), v = LOAD3(velocity_src, i), c = LOAD_CARRY(i);
+    LANE_BLOCK_OR_RETURN(b, n);
+    vec3 x = vec3_load(position_src, b), v = vec3_load(velocity_src, b), c = LOAD_CARRY(b);
 #ifdef HAS_EMITTER
-    real age = age_src[i], life = lifetime_src[i];
-    uint births = births_src[i];
-    emit_particle(i, &x, &v, &c, &age, &life, &births, P, (uint2)(seed_lo, seed_hi));
-    if (IS_ALIVE(age, life, births))
+    realv age = LANE_LOAD(realv, age_src, b), life = LANE_LOAD(realv, lifetime_src, b);
+    uintv births = LANE_LOAD(uintv, births_src, b);
+    emit_particle(LANE_IDS(LANES * b), &x, &v, &c, &age, &life, &births, P, (uint2)(seed_lo, seed_hi));
+    // particles that are not alive (unborn) stay put: integrate all lanes, keep the alive ones
+    const realv alive = ALIVE_WEIGHT(age, life, births);
+    vec3 x1 = x, v1 = v, c1 = c;
+    integrate_particle(&x1, &v1, &c1, dt, P);
+    x = VEC3_SELECT(alive > R(0.0), x1, x);
+    v = VEC3_SELECT(alive > R(0.0), v1, v);
+    c = VEC3_SELECT(alive > R(0.0), c1, c);
+#else
+    integrate_particle(&x, &v, &c, dt, P);
 #endif
-        integrate_particle(&x, &v, &c, dt, P);
 #ifdef HAS_BOUNDARIES
     collide_particle(&x, &v, P);
 #endif
-    STORE3(x, position_dst, i);
-    STORE3(v, velocity_dst, i);
-    STORE_CARRY(c, i);
+    vec3_store(x, position_dst, b);
+    vec3_store(v, velocity_dst, b);
+    STORE_CARRY(c, b);
 #ifdef HAS_EMITTER
-    age_dst[i] = age + dt;
-    lifetime_dst[i] = life;
-    births_dst[i] = births;
+    LANE_STORE(realv, age + dt, age_dst, b);
+    LANE_STORE(realv, life, lifetime_dst, b);
+    LANE_STORE(uintv, births, births_dst, b);
 #endif
 }

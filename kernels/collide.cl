@@ -5,10 +5,9 @@
 __kernel void collide(const uint n, const real dt, __constant real *P,
                       __global const real *restrict position_src, __global const real *restrict velocity_src,
                       __global real *restrict position_dst, __global real *restrict velocity_dst) {
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    real3 x = LOAD3(position_src, i), v = LOAD3(velocity_src, i);
+    LANE_BLOCK_OR_RETURN(b, n);
+    vec3 x = vec3_load(position_src, b), v = vec3_load(velocity_src, b);
     collide_particle(&x, &v, P);
-    STORE3(x, position_dst, i);
-    STORE3(v, velocity_dst, i);
+    vec3_store(x, position_dst, b);
+    vec3_store(v, velocity_dst, b);
 }

@@ -5,45 +5,41 @@
 // first, then spheres, in scene order.
 #ifndef STREAMSIM_COLLIDE_H
 #define STREAMSIM_COLLIDE_H
-#include "common.h"
+#include "lanes.h"
 
-// Branch-free: a hit is a 0/1 weight h and the update is h * new + (1 - h) * old,
-// exact for finite values (1 * a + 0 * b = a). The per-particle loop runs scalar on
-// PoCL, where a data-dependent branch or select (a resting layer hits its floor in
-// a random half of the particles) mispredicts; measured 2.6x slower than this.
-inline real3 blend3(real h, real3 new_value, real3 old_value) {
-    return h * new_value + (R(1.0) - h) * old_value;
+// Branch-free: a hit is a 0/1 weight h per lane and the update is h * new + (1 - h) * old
+// (vec3_blend), exact for finite values (1 * a + 0 * b = a): the same arithmetic for any
+// LANES, and on a one-particle work-item no data-dependent branch (a resting layer hits
+// its floor in a random half of the particles, which mispredicted 2.6x slower).
+inline void respond(vec3 *v, vec3 m, realv hit, real restitution, real friction) {
+    realv vn = vec3_dot(*v, m);
+    vec3 vt = vec3_sub(*v, vec3_scale(vn, m));
+    vec3 bounced = vec3_sub(vec3_scale((realv)(R(1.0) - friction), vt), vec3_scale(restitution * vn, m));
+    *v = vec3_blend(hit * WEIGHT(vn < R(0.0)), bounced, *v);
 }
 
-inline void respond(real3 *v, real3 m, real hit, real restitution, real friction) {
-    real vn = dot3(*v, m);
-    real3 vt = *v - vn * m;
-    real3 bounced = (R(1.0) - friction) * vt - (restitution * vn) * m;
-    *v = blend3(hit * (real)(vn < R(0.0)), bounced, *v);
-}
-
-inline void collide_particle(real3 *x, real3 *v, __constant real *P) {
+inline void collide_particle(vec3 *x, vec3 *v, __constant real *P) {
 #if N_PLANES > 0
     for (int k = 0; k < N_PLANES; ++k) {        // P: point(3) normal(3) restitution friction
         const int o = P_PLANES + 8 * k;
-        real3 n = PARAM3(P, o + 3);
-        real d = dot3(*x - PARAM3(P, o), n);     // signed distance, < 0 inside the wall
-        real hit = (real)(d < R(0.0));
-        *x = blend3(hit, *x - d * n, *x);
+        vec3 n = VEC3_PARAM(P, o + 3);
+        realv d = vec3_dot(vec3_sub(*x, VEC3_PARAM(P, o)), n);  // signed distance, < 0 inside the wall
+        realv hit = WEIGHT(d < R(0.0));
+        *x = vec3_blend(hit, vec3_sub(*x, vec3_scale(d, n)), *x);
         respond(v, n, hit, P[o + 6], P[o + 7]);
     }
 #endif
 #if N_SPHERES > 0
     for (int k = 0; k < N_SPHERES; ++k) {       // P: centre(3) radius side restitution friction pad
         const int o = P_SPHERES + 8 * k;
-        real3 centre = PARAM3(P, o);
+        vec3 centre = VEC3_PARAM(P, o);
         real radius = P[o + 3], side = P[o + 4]; // side +1: keep outside; -1: keep inside
-        real3 r = *x - centre;
-        real dist = norm3(r);
-        real hit = (real)(side * (radius - dist) > R(0.0));
-        real3 m = dist > R(0.0) ? r / dist : (real3)(R(0.0), R(1.0), R(0.0));
-        *x = blend3(hit, centre + radius * m, *x);
-        respond(v, side * m, hit, P[o + 5], P[o + 6]);
+        vec3 r = vec3_sub(*x, centre);
+        realv dist = SQRTV(vec3_dot(r, r));
+        realv hit = WEIGHT(side * (radius - dist) > R(0.0));
+        vec3 m = VEC3_SELECT(dist > R(0.0), vec3_div(r, dist), vec3_make((realv)R(0.0), (realv)R(1.0), (realv)R(0.0)));
+        *x = vec3_blend(hit, vec3_add(centre, vec3_scale((realv)radius, m)), *x);
+        respond(v, vec3_scale((realv)side, m), hit, P[o + 5], P[o + 6]);
     }
 #endif
 }

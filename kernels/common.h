@@ -51,6 +51,13 @@ typedef float4 real4;
 #define SQRT(x) sqrt(x)
 #define FLOOR(x) floor(x)
 #endif
+// PoCL compiles with -Dinline= (inlining is the optimizer's choice); a helper on every
+// particle's path whose call would spill the lane state is forced inline.
+#if defined(__clang__)
+#define ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define ALWAYS_INLINE inline
+#endif
 #define MAX0(x) ((x) > R(0.0) ? (x) : R(0.0))
 
 // Dot product in a fixed order (x, then y, then z), so numpy can repeat it

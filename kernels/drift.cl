@@ -6,10 +6,9 @@ __kernel void drift(const uint n, const real dt, __constant real *P, const real 
                     __global const real *restrict position_src, __global const real *restrict velocity_src
                     CARRY_IN,
                     __global real *restrict position_dst CARRY_OUT) {
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    real3 x = LOAD3(position_src, i), c = LOAD_CARRY(i);
-    drift_position(&x, &c, (coef * dt) * LOAD3(velocity_src, i));
-    STORE3(x, position_dst, i);
-    STORE_CARRY(c, i);
+    LANE_BLOCK_OR_RETURN(b, n);
+    vec3 x = vec3_load(position_src, b), c = LOAD_CARRY(b);
+    drift_position(&x, &c, vec3_scale((realv)(coef * dt), vec3_load(velocity_src, b)));
+    vec3_store(x, position_dst, b);
+    STORE_CARRY(c, b);
 }

@@ -8,16 +8,15 @@ __kernel void emit(const uint n, const real dt, __constant real *P SEED_ARGS,
                    CARRY_IN LIFE_IN,
                    __global real *restrict position_dst, __global real *restrict velocity_dst
                    CARRY_OUT LIFE_OUT) {
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    real3 x = LOAD3(position_src, i), v = LOAD3(velocity_src, i), c = LOAD_CARRY(i);
-    real age = age_src[i], life = lifetime_src[i];
-    uint births = births_src[i];
-    emit_particle(i, &x, &v, &c, &age, &life, &births, P, (uint2)(seed_lo, seed_hi));
-    STORE3(x, position_dst, i);
-    STORE3(v, velocity_dst, i);
-    STORE_CARRY(c, i);
-    age_dst[i] = age;
-    lifetime_dst[i] = life;
-    births_dst[i] = births;
+    LANE_BLOCK_OR_RETURN(b, n);
+    vec3 x = vec3_load(position_src, b), v = vec3_load(velocity_src, b), c = LOAD_CARRY(b);
+    realv age = LANE_LOAD(realv, age_src, b), life = LANE_LOAD(realv, lifetime_src, b);
+    uintv births = LANE_LOAD(uintv, births_src, b);
+    emit_particle(LANE_IDS(LANES * b), &x, &v, &c, &age, &life, &births, P, (uint2)(seed_lo, seed_hi));
+    vec3_store(x, position_dst, b);
+    vec3_store(v, velocity_dst, b);
+    STORE_CARRY(c, b);
+    LANE_STORE(realv, age, age_dst, b);
+    LANE_STORE(realv, life, lifetime_dst, b);
+    LANE_STORE(uintv, births, births_dst, b);
 }

@@ -8,45 +8,68 @@
 //   23: speed min  24: speed max  25: lifetime min  26: lifetime max
 #ifndef STREAMSIM_EMIT_H
 #define STREAMSIM_EMIT_H
-#include "common.h"
 #include "rng.h"
 
-inline void emit_particle(uint id, real3 *x, real3 *v, real3 *c, real *age, real *life, uint *births,
-                          __constant real *P, uint2 key) {
-    if (!(*age >= *life)) return;
+// Lanes that are due are reborn; the draws are made for the whole block when any lane
+// is due (one branch per work-item, not per lane) and selected lane by lane.
+// emit_due is the rare, long part (not inlined by PoCL); emit_particle, the test, is
+// inlined so that a block with no lane due does not pay a call that spills its state.
+void emit_due(uintv id, vec3 *x, vec3 *v, vec3 *c, realv *age, realv *life, uintv *births,
+              __constant real *P, uint2 key);
+
+ALWAYS_INLINE void emit_particle(uintv id, vec3 *x, vec3 *v, vec3 *c, realv *age, realv *life,
+                                 uintv *births, __constant real *P, uint2 key) {
+    if (ANY(*age >= *life))
+        emit_due(id, x, v, c, age, life, births, P, key);
+}
+
+void emit_due(uintv id, vec3 *x, vec3 *v, vec3 *c, realv *age, realv *life, uintv *births,
+              __constant real *P, uint2 key) {
+    const realv due = WEIGHT(*age >= *life);
     const int o = P_EMITTER;
-    uint4 r0 = philox4x32_10((uint4)(id, *births, 0u, 0u), key);
-    uint4 r1 = philox4x32_10((uint4)(id, *births, 1u, 0u), key);
-    real u0 = uniform24(r0.x), u1 = uniform24(r0.y), u2 = uniform24(r0.z), u3 = uniform24(r0.w);
-    real u4 = uniform24(r1.x), u5 = uniform24(r1.y), u6 = uniform24(r1.z);
-    real3 centre = PARAM3(P, o);
+    philox_words r0 = philox4x32_10((philox_words){id, *births, (uintv)0u, (uintv)0u}, key);
+    philox_words r1 = philox4x32_10((philox_words){id, *births, (uintv)1u, (uintv)0u}, key);
+    realv u0 = uniform24(r0.x), u1 = uniform24(r0.y), u2 = uniform24(r0.z), u3 = uniform24(r0.w);
+    realv u4 = uniform24(r1.x), u5 = uniform24(r1.y), u6 = uniform24(r1.z);
+    vec3 centre = VEC3_PARAM(P, o), born_x;
 #if defined(EMIT_POINT)
-    *x = centre;
+    born_x = centre;
 #elif defined(EMIT_DISC)
-    real rad = P[o + 9] * SQRT(u0), ca, sa;               // uniform over the disc area
+    realv rad = P[o + 9] * SQRTV(u0), ca, sa;             // uniform over the disc area
     sincos_turns(u1, &ca, &sa);
-    *x = centre + (rad * ca) * PARAM3(P, o + 3) + (rad * sa) * PARAM3(P, o + 6);
+    born_x = vec3_add(vec3_add(centre, vec3_scale(rad * ca, VEC3_PARAM(P, o + 3))),
+                      vec3_scale(rad * sa, VEC3_PARAM(P, o + 6)));
 #elif defined(EMIT_BOX)
-    *x = centre + (real3)(u0 - R(0.5), u1 - R(0.5), u2 - R(0.5)) * PARAM3(P, o + 10);
+    born_x = vec3_add(centre, vec3_mul(vec3_make(u0 - R(0.5), u1 - R(0.5), u2 - R(0.5)),
+                                       VEC3_PARAM(P, o + 10)));
 #elif defined(EMIT_SPHERE)
-    real z = R(1.0) - R(2.0) * u0, s = SQRT(MAX0(R(1.0) - z * z)), cp, sp;
+    realv z = R(1.0) - R(2.0) * u0, w = R(1.0) - z * z, cp, sp;
+    realv s = SQRTV(w > R(0.0) ? w : (realv)R(0.0));
     sincos_turns(u1, &cp, &sp);
-    *x = centre + P[o + 9] * (real3)(s * cp, s * sp, z);  // uniform on the shell
+    born_x = vec3_add(centre, vec3_scale((realv)P[o + 9], vec3_make(s * cp, s * sp, z)));  // uniform on the shell
 #else
 #error "no emitter shape"
 #endif
     // direction uniform over the cone's solid angle: cos(theta) uniform in [cos(alpha), 1]
-    real cos_t = R(1.0) - u3 * (R(1.0) - P[o + 22]);
-    real sin_t = SQRT(MAX0(R(1.0) - cos_t * cos_t));
-    real cv, sv;
+    realv cos_t = R(1.0) - u3 * (R(1.0) - P[o + 22]);
+    realv sin2_t = R(1.0) - cos_t * cos_t;
+    realv sin_t = SQRTV(sin2_t > R(0.0) ? sin2_t : (realv)R(0.0));
+    realv cv, sv;
     sincos_turns(u4, &cv, &sv);
-    real3 dir = cos_t * PARAM3(P, o + 13)
-              + (sin_t * cv) * PARAM3(P, o + 16) + (sin_t * sv) * PARAM3(P, o + 19);
-    *v = (P[o + 23] + (P[o + 24] - P[o + 23]) * u5) * dir;
-    *life = P[o + 25] + (P[o + 26] - P[o + 25]) * u6;
-    *age = R(0.0);
-    *births = *births + 1u;
-    *c = (real3)(R(0.0), R(0.0), R(0.0));
+    vec3 dir = vec3_add(vec3_add(vec3_scale(cos_t, VEC3_PARAM(P, o + 13)),
+                                 vec3_scale(sin_t * cv, VEC3_PARAM(P, o + 16))),
+                        vec3_scale(sin_t * sv, VEC3_PARAM(P, o + 19)));
+    vec3 born_v = vec3_scale(P[o + 23] + (P[o + 24] - P[o + 23]) * u5, dir);
+    realv born_life = P[o + 25] + (P[o + 26] - P[o + 25]) * u6;
+    // a select, not a blend: a runaway particle (Inf, NaN) is reborn clean
+#define DUE (due > R(0.0))
+    *x = VEC3_SELECT(DUE, born_x, *x);
+    *v = VEC3_SELECT(DUE, born_v, *v);
+    *c = VEC3_SELECT(DUE, vec3_splat(R(0.0)), *c);
+    *life = DUE ? born_life : *life;
+    *age = DUE ? (realv)R(0.0) : *age;
+#undef DUE
+    *births = *births + TO_UINTV(due);
 }
 
 #endif

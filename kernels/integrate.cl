@@ -9,18 +9,23 @@ __kernel void integrate(const uint n, const real dt, __constant real *P,
                         CARRY_IN LIFE_IN,
                         __global real *restrict position_dst, __global real *restrict velocity_dst
                         CARRY_OUT AGE_OUT) {
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    real3 x = LOAD3(position_src, i), v = LOAD3(velocity_src, i), c = LOAD_CARRY(i);
+    LANE_BLOCK_OR_RETURN(b, n);
+    vec3 x = vec3_load(position_src, b), v = vec3_load(velocity_src, b), c = LOAD_CARRY(b);
 #ifdef HAS_EMITTER
-    real age = age_src[i];
-    if (IS_ALIVE(age, lifetime_src[i], births_src[i]))
+    const realv age = LANE_LOAD(realv, age_src, b);
+    const realv alive = ALIVE_WEIGHT(age, LANE_LOAD(realv, lifetime_src, b), LANE_LOAD(uintv, births_src, b));
+    vec3 x1 = x, v1 = v, c1 = c;
+    integrate_particle(&x1, &v1, &c1, dt, P);
+    x = VEC3_SELECT(alive > R(0.0), x1, x);
+    v = VEC3_SELECT(alive > R(0.0), v1, v);
+    c = VEC3_SELECT(alive > R(0.0), c1, c);
+#else
+    integrate_particle(&x, &v, &c, dt, P);
 #endif
-        integrate_particle(&x, &v, &c, dt, P);
-    STORE3(x, position_dst, i);
-    STORE3(v, velocity_dst, i);
-    STORE_CARRY(c, i);
+    vec3_store(x, position_dst, b);
+    vec3_store(v, velocity_dst, b);
+    STORE_CARRY(c, b);
 #ifdef HAS_EMITTER
-    age_dst[i] = age + dt;
+    LANE_STORE(realv, age + dt, age_dst, b);
 #endif
 }

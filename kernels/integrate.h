@@ -14,54 +14,54 @@
 #define STREAMSIM_INTEGRATE_H
 #include "forces.h"
 
-inline void drift_position(real3 *x, real3 *c, real3 dx) {
+inline void drift_position(vec3 *x, vec3 *c, vec3 dx) {
 #ifdef COMPENSATED
-    real3 y = dx - *c;          // Kahan: y = increment minus the lost low part
-    real3 t = *x + y;
-    *c = (t - *x) - y;
+    vec3 y = vec3_sub(dx, *c);  // Kahan: y = increment minus the lost low part
+    vec3 t = vec3_add(*x, y);
+    *c = vec3_sub(vec3_sub(t, *x), y);
     *x = t;
 #else
-    *x = *x + dx;
+    *x = vec3_add(*x, dx);
 #endif
 }
 
 #ifdef INTEGRATOR_SPLITTING
-inline void kick_velocity(real3 x, real3 *v, real tau, int stage, __constant real *P) {
+inline void kick_velocity(vec3 x, vec3 *v, real tau, int stage, __constant real *P) {
 #ifdef HAS_DRAG
     *v = drag_flow(*v, R(0.5) * tau, stage, P);
 #endif
-    *v = *v + tau * accel_position(x, P);
+    *v = vec3_add(*v, vec3_scale((realv)tau, accel_position(x, P)));
 #ifdef HAS_DRAG
     *v = drag_flow(*v, R(0.5) * tau, stage, P);
 #endif
 }
 #endif
 
-inline void integrate_particle(real3 *x, real3 *v, real3 *c, real dt, __constant real *P) {
+inline void integrate_particle(vec3 *x, vec3 *v, vec3 *c, real dt, __constant real *P) {
 #if defined(INTEGRATOR_SPLITTING)
     const real K[N_STAGES] = KICK_COEFS;
     const real D[N_STAGES] = DRIFT_COEFS;
     for (int s = 0; s < N_STAGES; ++s) {
         if (K[s] != R(0.0)) kick_velocity(*x, v, (real)K[s] * dt, s, P);
-        if (D[s] != R(0.0)) drift_position(x, c, ((real)D[s] * dt) * *v);
+        if (D[s] != R(0.0)) drift_position(x, c, vec3_scale((realv)((real)D[s] * dt), *v));
     }
 #elif defined(INTEGRATOR_RK)
     const real C[N_STAGES] = RK_NODES;
     const real B[N_STAGES] = RK_WEIGHTS;
-    const real3 x0 = *x, v0 = *v;
-    real3 xs = x0, vs = v0;
-    real3 sx = (real3)(R(0.0), R(0.0), R(0.0)), sv = sx;
+    const vec3 x0 = *x, v0 = *v;
+    vec3 xs = x0, vs = v0;
+    vec3 sx = vec3_splat(R(0.0)), sv = sx;
     for (int s = 0; s < N_STAGES; ++s) {
-        real3 as = accel_full(xs, vs, P);
-        sx += (real)B[s] * vs;
-        sv += (real)B[s] * as;
+        vec3 as = accel_full(xs, vs, P);
+        sx = vec3_add(sx, vec3_scale((realv)B[s], vs));
+        sv = vec3_add(sv, vec3_scale((realv)B[s], as));
         if (s + 1 < N_STAGES) {
-            xs = x0 + ((real)C[s + 1] * dt) * vs;
-            vs = v0 + ((real)C[s + 1] * dt) * as;
+            xs = vec3_add(x0, vec3_scale((realv)((real)C[s + 1] * dt), vs));
+            vs = vec3_add(v0, vec3_scale((realv)((real)C[s + 1] * dt), as));
         }
     }
-    drift_position(x, c, dt * sx);
-    *v = v0 + dt * sv;
+    drift_position(x, c, vec3_scale((realv)dt, sx));
+    *v = vec3_add(v0, vec3_scale((realv)dt, sv));
 #else
 #error "no integrator selected"
 #endif

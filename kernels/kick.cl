@@ -9,16 +9,15 @@ __kernel void kick(const uint n, const real dt, __constant real *P, const real c
                    __global const real *restrict position_src, __global const real *restrict velocity_src,
                    __global const real *restrict acceleration,
                    __global real *restrict velocity_dst) {
-    const uint i = get_global_id(0);
-    if (i >= n) return;
+    LANE_BLOCK_OR_RETURN(b, n);
     const real tau = coef * dt;
-    real3 x = LOAD3(position_src, i), v = LOAD3(velocity_src, i);
+    vec3 x = vec3_load(position_src, b), v = vec3_load(velocity_src, b);
 #ifdef HAS_DRAG
     v = drag_flow(v, R(0.5) * tau, stage, P);
 #endif
-    v = v + tau * (LOAD3(acceleration, i) + accel_position(x, P));
+    v = vec3_add(v, vec3_scale((realv)tau, vec3_add(vec3_load(acceleration, b), accel_position(x, P))));
 #ifdef HAS_DRAG
     v = drag_flow(v, R(0.5) * tau, stage, P);
 #endif
-    STORE3(v, velocity_dst, i);
+    vec3_store(v, velocity_dst, b);
 }

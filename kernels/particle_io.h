@@ -4,18 +4,18 @@
 // use are not parameters at all.
 #ifndef STREAMSIM_PARTICLE_IO_H
 #define STREAMSIM_PARTICLE_IO_H
-#include "common.h"
+#include "lanes.h"
 
 #ifdef COMPENSATED
 #define CARRY_IN , __global const real *restrict carry_src
 #define CARRY_OUT , __global real *restrict carry_dst
-#define LOAD_CARRY(i) LOAD3(carry_src, i)
-#define STORE_CARRY(c, i) STORE3(c, carry_dst, i)
+#define LOAD_CARRY(b) vec3_load(carry_src, b)
+#define STORE_CARRY(c, b) vec3_store(c, carry_dst, b)
 #else
 #define CARRY_IN
 #define CARRY_OUT
-#define LOAD_CARRY(i) ((real3)(R(0.0), R(0.0), R(0.0)))
-#define STORE_CARRY(c, i)
+#define LOAD_CARRY(b) vec3_splat(R(0.0))
+#define STORE_CARRY(c, b)
 #endif
 
 #ifdef HAS_EMITTER
@@ -24,8 +24,8 @@
                   __global const uint *restrict births_src
 #define AGE_OUT , __global real *restrict age_dst
 #define LIFE_OUT AGE_OUT, __global real *restrict lifetime_dst, __global uint *restrict births_dst
-// alive: born at least once and younger than its lifetime
-#define IS_ALIVE(age, life, births) ((births) > 0u && (age) < (life))
+// alive: born at least once and younger than its lifetime, as a 0/1 weight per lane
+#define ALIVE_WEIGHT(age, life, births) (WEIGHT((births) > 0u) * WEIGHT((age) < (life)))
 #else
 #define SEED_ARGS
 #define LIFE_IN

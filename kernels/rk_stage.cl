@@ -30,29 +30,28 @@ __kernel void rk_stage(const uint n, const real dt, __constant real *P, const re
                        __global real *restrict sum_velocity_dst
 #endif
                        ) {
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const real3 x0 = LOAD3(position_src, i), v0 = LOAD3(velocity_src, i);
+    LANE_BLOCK_OR_RETURN(b, n);
+    const vec3 x0 = vec3_load(position_src, b), v0 = vec3_load(velocity_src, b);
 #ifdef RK_FIRST
-    const real3 xs = x0, vs = v0;
-    real3 sx = (real3)(R(0.0), R(0.0), R(0.0)), sv = sx;
+    const vec3 xs = x0, vs = v0;
+    vec3 sx = vec3_splat(R(0.0)), sv = sx;
 #else
-    const real3 xs = LOAD3(stage_position_src, i), vs = LOAD3(stage_velocity_src, i);
-    real3 sx = LOAD3(sum_position_src, i), sv = LOAD3(sum_velocity_src, i);
+    const vec3 xs = vec3_load(stage_position_src, b), vs = vec3_load(stage_velocity_src, b);
+    vec3 sx = vec3_load(sum_position_src, b), sv = vec3_load(sum_velocity_src, b);
 #endif
-    const real3 as = LOAD3(acceleration, i) + accel_full(xs, vs, P);
-    sx += weight * vs;
-    sv += weight * as;
+    const vec3 as = vec3_add(vec3_load(acceleration, b), accel_full(xs, vs, P));
+    sx = vec3_add(sx, vec3_scale((realv)weight, vs));
+    sv = vec3_add(sv, vec3_scale((realv)weight, as));
 #ifdef RK_LAST
-    real3 x = x0, c = LOAD_CARRY(i);
-    drift_position(&x, &c, dt * sx);
-    STORE3(x, position_dst, i);
-    STORE3(v0 + dt * sv, velocity_dst, i);
-    STORE_CARRY(c, i);
+    vec3 x = x0, c = LOAD_CARRY(b);
+    drift_position(&x, &c, vec3_scale((realv)dt, sx));
+    vec3_store(x, position_dst, b);
+    vec3_store(vec3_add(v0, vec3_scale((realv)dt, sv)), velocity_dst, b);
+    STORE_CARRY(c, b);
 #else
-    STORE3(x0 + (next_node * dt) * vs, stage_position_dst, i);
-    STORE3(v0 + (next_node * dt) * as, stage_velocity_dst, i);
-    STORE3(sx, sum_position_dst, i);
-    STORE3(sv, sum_velocity_dst, i);
+    vec3_store(vec3_add(x0, vec3_scale((realv)(next_node * dt), vs)), stage_position_dst, b);
+    vec3_store(vec3_add(v0, vec3_scale((realv)(next_node * dt), as)), stage_velocity_dst, b);
+    vec3_store(sx, sum_position_dst, b);
+    vec3_store(sv, sum_velocity_dst, b);
 #endif
 }

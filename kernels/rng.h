@@ -8,18 +8,23 @@
 // Random123 known-answer vectors).
 #ifndef STREAMSIM_RNG_H
 #define STREAMSIM_RNG_H
+#include "lanes.h"
 
 #define PHILOX_M0 0xD2511F53u
 #define PHILOX_M1 0xCD9E8D57u
 #define PHILOX_W0 0x9E3779B9u
 #define PHILOX_W1 0xBB67AE85u
 
-inline uint4 philox4x32_10(uint4 ctr, uint2 key) {
+// Lane-wise: the counter words are uintv (one counter per lane), the key is uniform.
+typedef struct { uintv x, y, z, w; } philox_words;
+
+inline philox_words philox4x32_10(philox_words ctr, uint2 key) {
 #pragma unroll
     for (int round = 0; round < 10; ++round) {   // unrolled: no inner loop to stop vectorizing
-        uint hi0 = mul_hi(PHILOX_M0, ctr.x), lo0 = PHILOX_M0 * ctr.x;
-        uint hi1 = mul_hi(PHILOX_M1, ctr.z), lo1 = PHILOX_M1 * ctr.z;
-        ctr = (uint4)(hi1 ^ ctr.y ^ key.x, lo1, hi0 ^ ctr.w ^ key.y, lo0);
+        uintv hi0 = MUL_HI(PHILOX_M0, ctr.x), lo0 = PHILOX_M0 * ctr.x;
+        uintv hi1 = MUL_HI(PHILOX_M1, ctr.z), lo1 = PHILOX_M1 * ctr.z;
+        philox_words next = {hi1 ^ ctr.y ^ key.x, lo1, hi0 ^ ctr.w ^ key.y, lo0};
+        ctr = next;
         key += (uint2)(PHILOX_W0, PHILOX_W1);
     }
     return ctr;
@@ -27,7 +32,7 @@ inline uint4 philox4x32_10(uint4 ctr, uint2 key) {
 
 // Top 24 bits as a uniform in [0, 1): exact in float and double alike, so a
 // float32 and a float64 run draw the same numbers.
-inline real uniform24(uint r) { return (real)(r >> 8) * R(5.9604644775390625e-08); }
+inline realv uniform24(uintv r) { return TO_REALV(r >> 8) * R(5.9604644775390625e-08); }
 
 // cos(2 pi u) and sin(2 pi u) for u in [0, 1), with no call to the math library:
 // PoCL's sin/cos are calls, and a call anywhere in a kernel keeps its work-item loop
@@ -37,11 +42,11 @@ inline real uniform24(uint r) { return (real)(r >> 8) * R(5.9604644775390625e-08
 // SINCOS_TERMS = 11 terms: truncation (pi/2)^23 / 23! ~ 1e-18, below float64 rounding.
 // streamsim/rng.py: sincos_turns is the same arithmetic in numpy.
 #define SINCOS_TERMS 11
-inline void sincos_turns(real u, real *c, real *s) {
-    real q = u * R(4.0);
-    real k = FLOOR(q);
-    real t = (q - k) * R(1.5707963267948966);
-    real t2 = t * t, cs = R(1.0), sn = R(1.0);
+inline void sincos_turns(realv u, realv *c, realv *s) {
+    realv q = u * R(4.0);
+    realv k = FLOORV(q);
+    realv t = (q - k) * R(1.5707963267948966);
+    realv t2 = t * t, cs = R(1.0), sn = R(1.0);
 #pragma unroll
     for (int j = SINCOS_TERMS; j >= 1; --j) {
         sn = R(1.0) - t2 * sn / (real)((2 * j) * (2 * j + 1));
@@ -49,8 +54,8 @@ inline void sincos_turns(real u, real *c, real *s) {
     }
     sn = t * sn;
     // rotate by the quadrant k: (c, s) -> (-s, c) -> (-c, -s) -> (s, -c)
-    real c1 = k == R(1.0) ? -sn : (k == R(2.0) ? -cs : (k == R(3.0) ? sn : cs));
-    real s1 = k == R(1.0) ? cs : (k == R(2.0) ? -sn : (k == R(3.0) ? -cs : sn));
+    realv c1 = k == R(1.0) ? -sn : (k == R(2.0) ? -cs : (k == R(3.0) ? sn : cs));
+    realv s1 = k == R(1.0) ? cs : (k == R(2.0) ? -sn : (k == R(3.0) ? -cs : sn));
     *c = c1;
     *s = s1;
 }

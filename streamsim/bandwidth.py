@@ -33,7 +33,7 @@ import time
 import numpy as np
 import pyopencl as cl
 
-from .build import build_pass
+from .build import build_pass, default_local_size
 from .errors import StreamsimError
 
 __all__ = [
@@ -120,6 +120,8 @@ class OpenCLTriad(Triad):
         cl.enqueue_fill_buffer(self.queue, self.b, self.dtype.type(1.0), 0, self.bytes_per_array)
         cl.enqueue_fill_buffer(self.queue, self.c, self.dtype.type(2.0), 0, self.bytes_per_array)
         self.vectors = n // width
+        if local_size is None:   # the policy of the passes it is the yardstick for
+            local_size = default_local_size(self.queue.device, self.vectors)
         if local_size is None:
             self.global_size, self.local = (self.vectors,), None
         else:

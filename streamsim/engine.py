@@ -17,6 +17,7 @@ from .device import Device, get_device
 from .errors import DeviceError, NumericalError, SceneError
 from .initial import initial_state
 from .passes.base import StepUniforms
+from .passes.local import LocalPass
 from .plan import Plan, build_plan
 from .scene import Scene
 from .state import DeviceState
@@ -25,7 +26,8 @@ BACKENDS = ("opencl", "numpy")
 
 
 class OpenCLBackend:
-    def __init__(self, plan: Plan, n: int, device: Device, local_size: int | None):
+    def __init__(self, plan: Plan, n: int, device: Device, local_size: int | None,
+                 lanes: int | None = None):
         self.plan, self.device, self.local_size = plan, device, local_size
         device.check_precision(plan.precision)
         total, largest = DeviceState.nbytes(n, plan.attributes, plan.precision)
@@ -40,6 +42,8 @@ class OpenCLBackend:
         except cl.MemoryError as exc:
             raise DeviceError(f"device out of memory allocating {total / 2**20:.1f} MiB: {exc}") from None
         for p in plan.prologue + plan.passes:
+            if lanes is not None and isinstance(p, LocalPass):
+                p.lanes = lanes
             p.build(device.context, plan.precision)
 
     def load(self, arrays: dict[str, np.ndarray], uniforms: StepUniforms) -> None:
@@ -97,7 +101,8 @@ class Simulation:
     """One scene, one backend, one state; ``step`` advances it, ``state`` reads it."""
 
     def __init__(self, scene: Scene, backend: str = "opencl", precision: str | None = None,
-                 device: Device | str | None = None, local_size: int | None = None):
+                 device: Device | str | None = None, local_size: int | None = None,
+                 lanes: int | None = None):
         if backend not in BACKENDS:
             raise SceneError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
         if precision is not None and precision not in ("float32", "float64"):
@@ -120,7 +125,9 @@ class Simulation:
         self.n = initial["position"].shape[0]
         self.mass = initial.get("mass")
         if backend == "opencl":
-            self.backend = OpenCLBackend(self.plan, self.n, self.device, local_size)
+            # lanes: particles per work-item of the per-particle passes (kernels/lanes.h);
+            # None picks the device's (build.default_lanes). Results are the same bits.
+            self.backend = OpenCLBackend(self.plan, self.n, self.device, local_size, lanes)
         else:
             self.backend = NumpyBackend(self.plan, self.n)
         self.steps_done = 0

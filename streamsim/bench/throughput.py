@@ -49,9 +49,11 @@ import numpy as np
 import pyopencl as cl
 
 from ..bandwidth import OpenCLTriad
-from ..build import build_log, build_pass
+from ..build import build_log, build_pass, default_lanes, default_local_size, lane_defines
 from ..device import get_device
 from ..engine import Simulation
+from ..errors import StreamsimError
+from ..passes.base import global_size
 from ..outputs import atomic_write_text, write_json
 from ..reference.fountain_numpy import FountainEmitter, NumpyFountain
 from ..scene import scene_from_dict
@@ -155,7 +157,15 @@ class HandGravity:
     def __init__(self, device, position: np.ndarray, velocity: np.ndarray):
         self.device, self.queue = device, device.queue
         self.n = len(position)
-        self.kernel = build_pass(device.context, "bench_gravity", {}, PRECISION)
+        # the engine's lanes and work-group policy (kernels/lanes.h, build.py)
+        self.lanes = default_lanes(device.cl_device, PRECISION)
+        if self.n % self.lanes:
+            raise StreamsimError(f"the skip check's hand kernel needs N a multiple of {self.lanes}")
+        blocks = self.n // self.lanes
+        local = default_local_size(device.cl_device, blocks)
+        self.global_size = global_size(blocks, local)
+        self.local = None if local is None else (local,)
+        self.kernel = build_pass(device.context, "bench_gravity", lane_defines(self.lanes), PRECISION)
         mf, ctx = cl.mem_flags, device.context
         x = np.ascontiguousarray(position, np.float32)
         v = np.ascontiguousarray(velocity, np.float32)
@@ -168,7 +178,7 @@ class HandGravity:
         t0 = time.perf_counter()
         for _ in range(steps):       # the same host calls per launch as Pass.enqueue
             self.kernel.set_args(*self.uniform, *self.src, *self.dst)
-            cl.enqueue_nd_range_kernel(self.queue, self.kernel, (self.n,), None)
+            cl.enqueue_nd_range_kernel(self.queue, self.kernel, self.global_size, self.local)
             self.src, self.dst = self.dst, self.src
         self.queue.finish()
         return time.perf_counter() - t0

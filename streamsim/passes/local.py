@@ -11,8 +11,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyopencl as cl
 
+from ..build import build_pass, default_lanes, default_local_size, lane_defines
 from ..reference.local import LocalReference
-from .base import Pass, StepUniforms
+from .base import Pass, StepUniforms, global_size
 
 ORDER = ("position", "velocity", "carry", "age", "lifetime", "births")
 
@@ -29,13 +30,30 @@ class LocalPass(Pass):
     seed: int = 0
     uses_seed: bool = False
     integrator: object = None
+    lanes: int | None = None        # particles per work-item (kernels/lanes.h); None: the device's
     _p_buffer: cl.Buffer | None = field(default=None, repr=False)
+    _tail_kernel: cl.Kernel | None = field(default=None, repr=False)
+    _context: cl.Context | None = field(default=None, repr=False)
 
     def build(self, context, precision):
-        super().build(context, precision)
+        self.precision = precision
+        self.real = np.float32 if precision == "float32" else np.float64
+        if self.lanes is None:
+            self.lanes = default_lanes(context.devices[0], precision)
+        self.kernel = build_pass(context, self.name, {**self.defines, **lane_defines(self.lanes)},
+                                 precision)
+        self._context = context      # the one-particle build for a tail is made when first needed
+        self._tail_kernel = self.kernel if self.lanes == 1 else None
         host = self.params.astype(self.real)
         self._p_buffer = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                                    hostbuf=host)
+
+    def tail_kernel(self) -> cl.Kernel:
+        """The LANES = 1 build of this pass, for the last n % lanes particles."""
+        if self._tail_kernel is None:
+            self._tail_kernel = build_pass(self._context, self.name,
+                                           {**self.defines, **lane_defines(1)}, self.precision)
+        return self._tail_kernel
 
     def build_reference(self, precision):
         super().build_reference(precision)
@@ -69,6 +87,30 @@ class LocalPass(Pass):
         args += [state.src(name) for name in self.reads]
         args += [state.dst(name) for name in self.writes]
         return args
+
+
+    def enqueue(self, queue, state, uniforms: StepUniforms, local_size: int | None = None):
+        """n // lanes work-items of ``lanes`` particles, then the n % lanes left over, one
+        per work-item at a global offset (both read n and return past it)."""
+        args = self.arguments(state, uniforms)
+        blocks, tail = divmod(state.n, self.lanes)
+        if local_size is None:
+            local_size = default_local_size(queue.device, max(blocks, tail))
+        local = None if local_size is None else (local_size,)
+        event = None
+        if blocks:
+            self.kernel.set_args(*args)
+            event = cl.enqueue_nd_range_kernel(queue, self.kernel, global_size(blocks, local_size),
+                                               local)
+        if tail:
+            kernel = self.tail_kernel()
+            kernel.set_args(*args)
+            event = cl.enqueue_nd_range_kernel(queue, kernel, global_size(tail, local_size),
+                                               local, global_work_offset=(blocks * self.lanes,))
+        return event
+
+    def describe(self) -> dict:
+        return {**super().describe(), "lanes": self.lanes}
 
 
 def make_local_passes(attributes, defines: dict, params: np.ndarray, seed: int, fuse: bool,
