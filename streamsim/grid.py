@@ -35,7 +35,7 @@ import numpy as np
 import pyopencl as cl
 
 from .errors import SceneError
-from .passes.base import Pass, StepUniforms, global_size
+from .passes.base import Pass, StepUniforms, global_size, set_kernel_args
 
 MAX_CELLS = 2**31  # keys are uint32 and cell_start has NCELLS + 1 entries
 
@@ -172,7 +172,7 @@ class NeighbourGrid:
     def _run(self, p: _GridPass, args: list, items: int):
         p.args, p.items = args, items
         ls = self.local_size
-        p.kernel.set_args(*args)
+        set_kernel_args(p.kernel, args)
         return cl.enqueue_nd_range_kernel(self.queue, p.kernel, global_size(items, ls),
                                           None if ls is None else (ls,))
 

@@ -25,6 +25,21 @@ class StepUniforms:
     step: int
 
 
+def set_kernel_args(kernel: cl.Kernel, args) -> None:
+    """``kernel.set_args(*args)``, with the scalar argument types declared on first use.
+
+    Untyped, pyopencl converts each numpy scalar on every call (~8 us each here: 40 us
+    per launch of a fountain ``advance`` with four scalars, more than the kernel at
+    2^12 particles); typed, it packs them with one generated function (~1 us in all).
+    The types come from the arguments themselves (numpy scalars; None for buffers).
+    """
+    if not getattr(kernel, "_streamsim_typed", False):
+        kernel.set_scalar_arg_dtypes([a.dtype if isinstance(a, np.generic) else None
+                                      for a in args])
+        kernel._streamsim_typed = True
+    kernel.set_args(*args)
+
+
 def global_size(n: int, local_size: int | None) -> tuple[int]:
     if local_size is None:
         return (n,)
@@ -69,7 +84,7 @@ class Pass:
     def enqueue(self, queue, state, uniforms: StepUniforms, local_size: int | None = None):
         n = self.work_items(state)
         args = self.arguments(state, uniforms)
-        self.kernel.set_args(*args)
+        set_kernel_args(self.kernel, args)
         return cl.enqueue_nd_range_kernel(queue, self.kernel, global_size(n, local_size),
                                           None if local_size is None else (local_size,))
 

@@ -13,7 +13,7 @@ import pyopencl as cl
 
 from ..build import build_pass, default_lanes, default_local_size, lane_defines
 from ..reference.local import LocalReference
-from .base import Pass, StepUniforms, global_size
+from .base import Pass, StepUniforms, global_size, set_kernel_args
 
 ORDER = ("position", "velocity", "carry", "age", "lifetime", "births")
 
@@ -99,12 +99,12 @@ class LocalPass(Pass):
         local = None if local_size is None else (local_size,)
         event = None
         if blocks:
-            self.kernel.set_args(*args)
+            set_kernel_args(self.kernel, args)
             event = cl.enqueue_nd_range_kernel(queue, self.kernel, global_size(blocks, local_size),
                                                local)
         if tail:
             kernel = self.tail_kernel()
-            kernel.set_args(*args)
+            set_kernel_args(kernel, args)
             event = cl.enqueue_nd_range_kernel(queue, kernel, global_size(tail, local_size),
                                                local, global_work_offset=(blocks * self.lanes,))
         return event
