@@ -37,9 +37,15 @@
 #define GRID_NZ grid_nz
 #endif
 
+// (PoCL's floor/fmin/fmax/min/max are out-of-line calls, and every call spills the
+// registers of the gather loops around it: intrinsics and ?: here.)
+#define GRID_IMAX(a, b) ((a) > (b) ? (a) : (b))
+#define GRID_IMIN(a, b) ((a) < (b) ? (a) : (b))
+
 inline int grid_axis(const real x, const real origin, const real inv_cell, const int cells) {
-    real c = floor((x - origin) * inv_cell);          // floor: correct below the origin
-    c = fmin(fmax(c, (real)0), (real)(cells - 1));    // clamp to the grid (NaN -> 0)
+    real c = FLOOR((x - origin) * inv_cell);          // floor: correct below the origin
+    c = c > (real)0 ? c : (real)0;                    // clamp to the grid (NaN -> 0)
+    c = c < (real)(cells - 1) ? c : (real)(cells - 1);
     return (int)c;
 }
 
@@ -58,10 +64,10 @@ inline int grid_axis(const real x, const real origin, const real inv_cell, const
 // cells cx-1..cx+1 of a row are contiguous in (key, id) order. (The innermost
 // for runs its body once, to declare j0 and j1; `continue` in it ends the run.)
 #define GRID_FOR_EACH_RUN(c, j0, j1)                                                      \
-    for (int gz_ = max((c).z - 1, 0); gz_ <= min((c).z + 1, GRID_NZ - 1); ++gz_)          \
-        for (int gy_ = max((c).y - 1, 0); gy_ <= min((c).y + 1, GRID_NY - 1); ++gy_)      \
-            for (uint j0 = cell_start[GRID_ROW(gy_, gz_) + (uint)max((c).x - 1, 0)],       \
-                      j1 = cell_start[GRID_ROW(gy_, gz_) + (uint)min((c).x + 1, GRID_NX - 1) + 1u], \
+    for (int gz_ = GRID_IMAX((c).z - 1, 0); gz_ <= GRID_IMIN((c).z + 1, GRID_NZ - 1); ++gz_) \
+        for (int gy_ = GRID_IMAX((c).y - 1, 0); gy_ <= GRID_IMIN((c).y + 1, GRID_NY - 1); ++gy_) \
+            for (uint j0 = cell_start[GRID_ROW(gy_, gz_) + (uint)GRID_IMAX((c).x - 1, 0)],   \
+                      j1 = cell_start[GRID_ROW(gy_, gz_) + (uint)GRID_IMIN((c).x + 1, GRID_NX - 1) + 1u], \
                       once_ = 1; once_; once_ = 0)
 
 // for each candidate neighbour j of a particle in cell c: every particle of the runs

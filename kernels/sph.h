@@ -48,14 +48,23 @@ typedef double2 vec_t;
 typedef float2 vec_t;
 #endif
 // Positions and velocities are packed (n,3) with z = 0: read only x, y.
-#define LOADV(buf, i) vload2(0, (buf) + 3 * (size_t)(i))
-#define STOREV(v, buf, i) vstore3((real3)((v), (real)0), (i), (buf))
+// Component-wise, not vload/vstore: those are out-of-line calls in PoCL.
+#define LOADV(buf, i) ((vec_t)((buf)[3 * (size_t)(i)], (buf)[3 * (size_t)(i) + 1]))
+#define STOREV(v, buf, i) do { vec_t v_ = (v); size_t k_ = 3 * (size_t)(i); \
+    (buf)[k_] = v_.x; (buf)[k_ + 1] = v_.y; (buf)[k_ + 2] = (real)0; } while (0)
 #define GRAVITY ((vec_t)(SPH_GX, SPH_GY))
 #else
 typedef real3 vec_t;
-#define LOADV(buf, i) vload3((i), (buf))
-#define STOREV(v, buf, i) vstore3((v), (i), (buf))
+#define LOADV(buf, i) LOAD3(buf, i)
+#define STOREV(v, buf, i) STORE3(v, buf, i)
 #define GRAVITY ((vec_t)(SPH_GX, SPH_GY, SPH_GZ))
+#endif
+// finite: x - x is 0 for finite x, NaN for Inf and NaN (isfinite() is a call in PoCL)
+#define SPH_ISFINITE(x) ((x) - (x) == (real)0)
+#if SPH_DIM == 2
+#define VEC_DOT(a, b) ((a).x * (b).x + (a).y * (b).y)
+#else
+#define VEC_DOT(a, b) ((a).x * (b).x + (a).y * (b).y + (a).z * (b).z)
 #endif
 
 // W(q), q = r/h < 2.

@@ -23,9 +23,9 @@ __kernel void sph_density(const uint n, const uint n_fluid, __constant real *P, 
 #endif
     GRID_FOR_EACH_CANDIDATE(c, j) {
         const vec_t rij = xi - LOADV(position, j);
-        const real r2 = dot(rij, rij);
+        const real r2 = VEC_DOT(rij, rij);
         if (r2 >= SPH_SUPPORT2) continue;
-        const real w = wendland_w(sqrt(r2) * SPH_INV_H, P);
+        const real w = wendland_w(SQRT(r2) * SPH_INV_H, P);
         sum_w += w;
 #ifdef SHEPARD
         sum_v += w / density[j];

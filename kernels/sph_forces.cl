@@ -48,15 +48,24 @@ typedef CAT(int, LANES) maskv;
 // a dereference and the vector ?: operator compile to single instructions.)
 typedef realv __attribute__((aligned(sizeof(real)))) realv_unaligned;
 #define VLOAD(p, j) (*(const __global realv_unaligned *)((p) + (j)))
+// min of two lanes' values; mu_min lanes are never NaN (NaN mu is dropped by the loop's ?:)
+#define MIN2(a, b) ((a) < (b) ? (a) : (b))
+// sqrt lane by lane with the compiler intrinsic (correctly rounded, like sqrt()):
+// LLVM's SLP pass turns the LANES scalar sqrts into one vector sqrt, where PoCL's
+// vector sqrt() is an out-of-line call that spills the loop's accumulators on every
+// iteration of the neighbour loop.
 #if LANES == 4
 #define IOTA ((maskv)(0, 1, 2, 3))
+#define VSQRT(v) ((realv)(SQRT((v).s0), SQRT((v).s1), SQRT((v).s2), SQRT((v).s3)))
 #define HSUM(v) (((v).s0 + (v).s1) + ((v).s2 + (v).s3))
-#define HMIN(v) fmin(fmin((v).s0, (v).s1), fmin((v).s2, (v).s3))
+#define HMIN(v) MIN2(MIN2((v).s0, (v).s1), MIN2((v).s2, (v).s3))
 #elif LANES == 8
 #define IOTA ((maskv)(0, 1, 2, 3, 4, 5, 6, 7))
+#define VSQRT(v) ((realv)(SQRT((v).s0), SQRT((v).s1), SQRT((v).s2), SQRT((v).s3), \
+                          SQRT((v).s4), SQRT((v).s5), SQRT((v).s6), SQRT((v).s7)))
 #define HSUM(v) ((((v).s0 + (v).s1) + ((v).s2 + (v).s3)) + (((v).s4 + (v).s5) + ((v).s6 + (v).s7)))
-#define HMIN(v) fmin(fmin(fmin((v).s0, (v).s1), fmin((v).s2, (v).s3)), \
-                     fmin(fmin((v).s4, (v).s5), fmin((v).s6, (v).s7)))
+#define HMIN(v) MIN2(MIN2(MIN2((v).s0, (v).s1), MIN2((v).s2, (v).s3)), \
+                     MIN2(MIN2((v).s4, (v).s5), MIN2((v).s6, (v).s7)))
 #else
 #error "LANES must be 4 or 8"
 #endif
@@ -101,7 +110,7 @@ __kernel void sph_forces(const uint n, const uint n_fluid, __constant real *P, G
             vr = vr + (vzi - VLOAD(vzs, j)) * dz;
 #endif
             const maskv near = live & (r2 < support2);
-            const realv t = (realv)1 - sqrt(r2) * half_inv_h;
+            const realv t = (realv)1 - VSQRT(r2) * half_inv_h;
             const realv f = near ? gradf * (t * t * t) : (realv)0;
             drho += f * vr;
             realv mu = (h * vr) / (r2 + eta2);
@@ -125,11 +134,11 @@ __kernel void sph_forces(const uint n, const uint n_fluid, __constant real *P, G
 #else
         a = SPH_MASS * (vec_t)(HSUM(ax), HSUM(ay)) + GRAVITY;
 #endif
-        const real amag = length(a);
-        if (amag > 0) limit = fmin(limit, SPH_CFORCE * sqrt(SPH_H / amag));
-        if (!isfinite(amag)) limit = 0;
+        const real amag = SQRT(VEC_DOT(a, a));
+        if (amag > 0) limit = MIN2(limit, SPH_CFORCE * SQRT(SPH_H / amag));
+        if (!SPH_ISFINITE(amag)) limit = 0;
     }
-    if (!isfinite(drho_i)) limit = 0;
+    if (!SPH_ISFINITE(drho_i)) limit = 0;
     STOREV(a, accel, i);
     drho_out[i] = drho_i;
     dt_limit[i] = limit;

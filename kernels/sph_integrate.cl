@@ -46,7 +46,7 @@ __kernel void sph_integrate(const uint n, const uint n_fluid, __constant real *P
         x_new = x + dt * v + ((real)0.5 * dt * dt) * a;
         v_new = v_old + span * a;
     } else {
-        rho_new = fmax(rho_new, SPH_RHO0);
+        rho_new = rho_new > SPH_RHO0 ? rho_new : SPH_RHO0;
     }
     STORE3(x_new, position_dst, i);
     STORE3(v_new, velocity_dst, i);

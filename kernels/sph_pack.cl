@@ -32,6 +32,6 @@ __kernel void sph_pack(const uint n, const uint stride, __constant real *P,
 #if SPH_DIM == 3
     soa[k++ * stride + i] = v.z;
 #endif
-    soa[k++ * stride + i] = (real)1 / sqrt(rho);
+    soa[k++ * stride + i] = (real)1 / SQRT(rho);
     soa[k++ * stride + i] = tait_pressure(rho, P) / (rho * rho);
 }

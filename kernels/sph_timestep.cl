@@ -12,7 +12,8 @@ __kernel void sph_timestep(const uint n, const uint chunk, const real cap,
     const uint lo = g * chunk;
     if (lo >= n && g != 0) return;
     real m = cap;
-    const uint hi = min(lo + chunk, n);
-    for (uint i = lo; i < hi; ++i) m = fmin(m, limits[i]);
+    const uint hi = lo + chunk < n ? lo + chunk : n;
+    for (uint i = lo; i < hi; ++i)   // fmin(m, limit) without the call (NaN limits skipped alike)
+        m = limits[i] < m ? limits[i] : m;
     out[g] = m;
 }
