@@ -16,7 +16,10 @@
 // rho >= rho0 (Hughes & Graham 2010), so a wall never pulls fluid.
 // The current dt is read from the one-element buffer written by sph_timestep.
 // A stream pass: reads src and scratch, writes dst at index i only; the
-// *_prev outputs are the current values (the Verlet history, reordered by the grid).
+// *_prev outputs are the current values (the Verlet history). The history is the one
+// state this pass alone reads, so the grid does not reorder it: it is read in the
+// previous step's order through the grid's permutation (sorted slot i held the
+// particle at history_perm[i]), which saves two of the six reorder passes.
 #include "sph.h"
 
 __kernel void sph_integrate(const uint n, const uint n_fluid, __constant real *P,
@@ -24,6 +27,7 @@ __kernel void sph_integrate(const uint n, const uint n_fluid, __constant real *P
                             const uint euler,
                             __global const real *restrict position, __global const real *restrict velocity,
                             __global const real *restrict density, __global const uint *restrict id,
+                            __global const uint *restrict history_perm,
                             __global const real *restrict velocity_prev,
                             __global const real *restrict density_prev,
                             __global const real *restrict accel, __global const real *restrict drho,
@@ -37,8 +41,9 @@ __kernel void sph_integrate(const uint n, const uint n_fluid, __constant real *P
     const real span = euler ? dt : dt_prev + dt;
     const real3 x = LOAD3(position, i), v = LOAD3(velocity, i);
     const real rho = density[i];
-    const real3 v_old = euler ? v : LOAD3(velocity_prev, i);
-    const real rho_old = euler ? rho : density_prev[i];
+    const uint h = history_perm[i];
+    const real3 v_old = euler ? v : LOAD3(velocity_prev, h);
+    const real rho_old = euler ? rho : density_prev[h];
     real3 x_new = x, v_new = v;
     real rho_new = rho_old + span * drho[i];
     if (id[i] < n_fluid) {

@@ -123,7 +123,10 @@ class SPHTimestep(SPHPass):
 
 @dataclass
 class SPHIntegrate(SPHPass):
-    """Verlet (or, with ``euler``, forward Euler) step with dt from scratch ``dt``."""
+    """Verlet (or, with ``euler``, forward Euler) step with dt from scratch ``dt``.
+
+    Reads velocity_prev/density_prev in the order before the last grid update (the
+    step sorts only ``SORTED_EACH_STEP``), through ``grid.permutation``."""
     name: str = "sph_integrate"
     reads: tuple = ("position", "velocity", "density", "id", "velocity_prev", "density_prev")
     writes: tuple = ("position", "velocity", "density", "velocity_prev", "density_prev")
@@ -134,9 +137,12 @@ class SPHIntegrate(SPHPass):
     def arguments(self, state, uniforms: StepUniforms) -> list:
         real = np.dtype(self.real).itemsize
         n = state.n
+        src = [state.src(a) for a in self.reads]
+        # the history pair is not reordered by the grid: read through its permutation
+        src.insert(self.reads.index("velocity_prev"), self.grid.permutation)
         return ([u32(n), u32(self.n_fluid), self.table, state.scratch_buffer("dt", real),
                  self.real(self.dt_prev), u32(1 if self.euler else 0)]
-                + [state.src(a) for a in self.reads]
+                + src
                 + [state.scratch_buffer("accel", 3 * real * n),
                    state.scratch_buffer("drho", real * n)]
                 + [state.dst(a) for a in self.writes])

@@ -34,6 +34,11 @@ SPECS = [AttributeSpec("position", 3), AttributeSpec("velocity", 3),
          AttributeSpec("velocity_prev", 3), AttributeSpec("density_prev", 1)]
 
 
+# What the grid reorders each step: everything but the Verlet history, which only
+# sph_integrate reads, through the grid's permutation (kernels/sph_integrate.cl).
+SORTED_EACH_STEP = ("position", "velocity", "density", "id")
+
+
 class SPHSimulation:
     """A dam break or a tank (``config.kind``) on one OpenCL device."""
 
@@ -98,7 +103,7 @@ class SPHSimulation:
         st, q = self.state_, self.device.queue
         for _ in range(nsteps):
             u = StepUniforms(dt=self.dt, time=self.time, step=self.steps)
-            self.grid.update(st)
+            self.grid.update(st, SORTED_EACH_STEP)
             every = self.config.shepard_every
             if every and self.steps and self.steps % every == 0:
                 self._enqueue(self.shepard, u)
