@@ -95,6 +95,8 @@ def local_plan(scene: Scene, precision: str) -> Plan:
     notes = []
     if scene.fuse and len(passes) == 1:
         notes.append("emit, integrate and collide fused into one pass (advance)")
+    notes.append("per-particle passes run LANES particles per work-item: 16 (float32) or 8 "
+                 "(float64) on a CPU device, 1 on a GPU (kernels/lanes.h); same results")
     return Plan(scene, precision, attributes, passes, notes)
 
 
