@@ -25,13 +25,7 @@ __kernel void advance(const uint n, const real dt, __constant real *P SEED_ARGS,
     realv age = LANE_LOAD(realv, age_src, b), life = LANE_LOAD(realv, lifetime_src, b);
     uintv births = LANE_LOAD(uintv, births_src, b);
     emit_particle(LANE_IDS(LANES * b), &x, &v, &c, &age, &life, &births, P, (uint2)(seed_lo, seed_hi));
-    // particles that are not alive (unborn) stay put: integrate all lanes, keep the alive ones
-    const realv alive = ALIVE_WEIGHT(age, life, births);
-    vec3 x1 = x, v1 = v, c1 = c;
-    integrate_particle(&x1, &v1, &c1, dt, P);
-    x = VEC3_SELECT(alive > R(0.0), x1, x);
-    v = VEC3_SELECT(alive > R(0.0), v1, v);
-    c = VEC3_SELECT(alive > R(0.0), c1, c);
+    integrate_alive(&x, &v, &c, ALIVE_WEIGHT(age, life, births), dt, P);
 #else
     integrate_particle(&x, &v, &c, dt, P);
 #endif

@@ -13,12 +13,8 @@ __kernel void integrate(const uint n, const real dt, __constant real *P,
     vec3 x = vec3_load(position_src, b), v = vec3_load(velocity_src, b), c = LOAD_CARRY(b);
 #ifdef HAS_EMITTER
     const realv age = LANE_LOAD(realv, age_src, b);
-    const realv alive = ALIVE_WEIGHT(age, LANE_LOAD(realv, lifetime_src, b), LANE_LOAD(uintv, births_src, b));
-    vec3 x1 = x, v1 = v, c1 = c;
-    integrate_particle(&x1, &v1, &c1, dt, P);
-    x = VEC3_SELECT(alive > R(0.0), x1, x);
-    v = VEC3_SELECT(alive > R(0.0), v1, v);
-    c = VEC3_SELECT(alive > R(0.0), c1, c);
+    integrate_alive(&x, &v, &c, ALIVE_WEIGHT(age, LANE_LOAD(realv, lifetime_src, b),
+                                             LANE_LOAD(uintv, births_src, b)), dt, P);
 #else
     integrate_particle(&x, &v, &c, dt, P);
 #endif

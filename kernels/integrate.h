@@ -67,4 +67,15 @@ inline void integrate_particle(vec3 *x, vec3 *v, vec3 *c, real dt, __constant re
 #endif
 }
 
+// One step of the lanes whose 0/1 weight `alive` is 1; the others (unborn particles)
+// stay put. All lanes are integrated and the alive ones kept (a select, bit for bit:
+// an unborn lane's arithmetic never reaches the state).
+inline void integrate_alive(vec3 *x, vec3 *v, vec3 *c, realv alive, real dt, __constant real *P) {
+    vec3 x1 = *x, v1 = *v, c1 = *c;
+    integrate_particle(&x1, &v1, &c1, dt, P);
+    *x = VEC3_SELECT(alive > R(0.0), x1, *x);
+    *v = VEC3_SELECT(alive > R(0.0), v1, *v);
+    *c = VEC3_SELECT(alive > R(0.0), c1, *c);
+}
+
 #endif
