@@ -91,11 +91,6 @@ LANE_ANY_HALVES(long8, long4) LANE_ANY_HALVES(long16, long8)
 #define MUL_HI(a, b) __builtin_convertvector((__builtin_convertvector((uintv)(a), ulongv) \
                                               * __builtin_convertvector((b), ulongv)) >> 32, uintv)
 #endif
-// lanes whose weight is 1 take a, the others b; exact for finite values (1 a + 0 b = a)
-inline vec3 vec3_blend(realv w, vec3 a, vec3 b) {
-    return vec3_add(vec3_scale(w, a), vec3_scale(R(1.0) - w, b));
-}
-inline realv blend1(realv w, realv a, realv b) { return w * a + (R(1.0) - w) * b; }
 // lanes where the mask (a comparison of reals) holds take a, the others b, bit for bit
 // (no arithmetic: safe when b or a is Inf or NaN in the lanes not taken)
 #define VEC3_SELECT(mask, a, b) vec3_make((mask) ? (a).x : (b).x, (mask) ? (a).y : (b).y, \
