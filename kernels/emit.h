@@ -19,8 +19,15 @@ void emit_due(uintv id, vec3 *x, vec3 *v, vec3 *c, realv *age, realv *life, uint
 
 ALWAYS_INLINE void emit_particle(uintv id, vec3 *x, vec3 *v, vec3 *c, realv *age, realv *life,
                                  uintv *births, __constant real *P, uint2 key) {
-    if (ANY(*age >= *life))
-        emit_due(id, x, v, c, age, life, births, P, key);
+    if (ANY(*age >= *life)) {
+        // the call gets copies: were the caller's own variables passed, their addresses
+        // would escape and every block would store them to memory before the test
+        vec3 x1 = *x, v1 = *v, c1 = *c;
+        realv age1 = *age, life1 = *life;
+        uintv births1 = *births;
+        emit_due(id, &x1, &v1, &c1, &age1, &life1, &births1, P, key);
+        *x = x1; *v = v1; *c = c1; *age = age1; *life = life1; *births = births1;
+    }
 }
 
 void emit_due(uintv id, vec3 *x, vec3 *v, vec3 *c, realv *age, realv *life, uintv *births,
