@@ -87,6 +87,9 @@ def bench_size(size: int, args, device) -> dict:
         ref_t.append(window(ref.step, args.ref_steps, lambda: None))
     n = sim.n
     dev, refm, grid = (float(np.median(v)) for v in (dev_t, ref_t, grid_t))
+    # the ratio of each repeat's adjacent windows, then the median: load that drifts
+    # between repeats hits both sides of a pair alike (bench/README.md)
+    ratios = [r / d for r, d in zip(ref_t, dev_t)]
     return {
         "size": size, "particles": n, "fluid": sim.n_fluid, "dx": cfg.dx,
         "neighbours": neighbours, "grid_dims": list(sim.grid.dims),
@@ -95,7 +98,9 @@ def bench_size(size: int, args, device) -> dict:
         "reference_step_s": refm, "reference_steps_s": ref_t,
         "grid_update_s": grid, "grid_share": grid / dev,
         "device_mps": n / dev / 1e6, "reference_mps": n / refm / 1e6,
-        "ratio": refm / dev, "ns_per_particle_step": dev / n * 1e9,
+        "ratio": float(np.median(ratios)), "ratios": ratios,
+        "ratio_iqr": [float(np.percentile(ratios, 25)), float(np.percentile(ratios, 75))],
+        "ns_per_particle_step": dev / n * 1e9,
         "reference_rebuilds": ref.rebuilds,
     }
 
@@ -103,15 +108,17 @@ def bench_size(size: int, args, device) -> dict:
 def markdown(rows: list[dict], info: dict) -> str:
     out = [f"Device: {info['device']}; {info['cpus']} CPUs; precision {info['precision']}; "
            f"medians of {info['repeats']} interleaved windows "
-           f"({info['steps']} device / {info['ref_steps']} reference steps each).", "",
+           f"({info['steps']} device / {info['ref_steps']} reference steps each); "
+           "ratio: median of the per-repeat ratios.", "",
            "| particles | neighbours | device ms/step | grid (sort) ms/step | reference ms/step "
-           "| device M p-steps/s | reference M p-steps/s | ratio | ns/particle-step |",
+           "| device M p-steps/s | reference M p-steps/s | ratio (IQR) | ns/particle-step |",
            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         out.append(f"| {r['particles']:,} | {r['neighbours']:.1f} | {r['device_step_s'] * 1e3:.1f} "
                    f"| {r['grid_update_s'] * 1e3:.1f} ({100 * r['grid_share']:.0f}%) "
                    f"| {r['reference_step_s'] * 1e3:.1f} | {r['device_mps']:.2f} "
                    f"| {r['reference_mps']:.2f} | {r['ratio']:.1f}x "
+                   f"({r['ratio_iqr'][0]:.1f}-{r['ratio_iqr'][1]:.1f}) "
                    f"| {r['ns_per_particle_step']:.0f} |")
     ns = [r["ns_per_particle_step"] for r in rows]
     mean = float(np.mean(ns))
@@ -129,7 +136,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=[2**16, 2**18, 2**20])
     ap.add_argument("--steps", type=int, default=10, help="device steps per window")
     ap.add_argument("--ref-steps", type=int, default=2, help="reference steps per window")
-    ap.add_argument("--repeats", type=int, default=3, help="windows per side")
+    ap.add_argument("--repeats", type=int, default=7, help="windows per side")
     ap.add_argument("--warmup", type=int, default=20, help="untimed device steps first")
     ap.add_argument("--precision", default="float32", choices=["float32", "float64"])
     ap.add_argument("--device", default=None, help="device spec (streamsim.device)")
