@@ -51,7 +51,8 @@ def default_local_size(cl_device: cl.Device, work_items: int) -> int | None:
     256 work-items (at most, keeping two work-groups per compute unit), None (the
     driver's pick) elsewhere. PoCL's own pick for 2^16 work-items is 4096, and the
     lane-16 fountain step ran at ~0.65x and the triad at ~0.8x of their speed with
-    256 (2^20 particles, medians of 9 interleaved repeats on the 2-core machine)."""
+    256 (2^20 particles, medians of 9 interleaved repeats on the 2-core machine); an
+    SPH step at 2^18 at ~0.88x. Every pass without a user-given size uses it."""
     if not cl_device.type & cl.device_type.CPU:
         return None
     return max(1, min(256, work_items // (2 * cl_device.max_compute_units)))

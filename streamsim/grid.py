@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyopencl as cl
 
+from .build import default_local_size
 from .errors import SceneError
 from .passes.base import Pass, StepUniforms, global_size, set_kernel_args
 
@@ -171,7 +172,8 @@ class NeighbourGrid:
 
     def _run(self, p: _GridPass, args: list, items: int):
         p.args, p.items = args, items
-        ls = self.local_size
+        ls = self.local_size if self.local_size is not None else default_local_size(
+            self.queue.device, items)
         set_kernel_args(p.kernel, args)
         return cl.enqueue_nd_range_kernel(self.queue, p.kernel, global_size(items, ls),
                                           None if ls is None else (ls,))

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyopencl as cl
 
-from ..build import build_pass
+from ..build import build_pass, default_local_size
 
 
 @dataclass
@@ -83,6 +83,8 @@ class Pass:
 
     def enqueue(self, queue, state, uniforms: StepUniforms, local_size: int | None = None):
         n = self.work_items(state)
+        if local_size is None:   # the CPU policy (build.default_local_size), None on GPUs
+            local_size = default_local_size(queue.device, n)
         args = self.arguments(state, uniforms)
         set_kernel_args(self.kernel, args)
         return cl.enqueue_nd_range_kernel(queue, self.kernel, global_size(n, local_size),
