@@ -29,7 +29,7 @@ from streamsim.device import get_device                    # noqa: E402
 from streamsim.reference.sph import SPHReference             # noqa: E402
 from streamsim.sph import SPHConfig, SPHSimulation, build_particles   # noqa: E402
 from streamsim.sph.config import MM_A                        # noqa: E402
-from streamsim.sph.simulation import SORTED_EACH_STEP, SPECS  # noqa: E402
+from streamsim.sph.simulation import SPECS                   # noqa: E402
 from streamsim.state import DeviceState                      # noqa: E402
 
 NUMPY_CKDTREE_MPS = {2**14: 1.0, 2**16: 0.8}   # the figures for this machine
@@ -72,17 +72,17 @@ def bench_size(size: int, args, device) -> dict:
     ref.step(1)                                    # builds its first neighbour list
     neighbours = ref.mean_neighbours()
 
-    # The grid's share is timed on a copy of the attributes a step sorts, so that the
-    # extra sorts leave the simulation's state (and its Verlet history) alone.
+    # The grid's share is timed on a copy of what a step sorts by (positions and ids;
+    # a step reorders nothing), so that the extra sorts leave the simulation alone.
     copy = DeviceState(device.context, q, sim.n,
-                       [spec for spec in SPECS if spec.name in SORTED_EACH_STEP], args.precision)
-    for name in SORTED_EACH_STEP:
-        copy.upload(name, s[name] if name != "id" else np.arange(sim.n, dtype=np.uint32))
+                       [spec for spec in SPECS if spec.name in ("position", "id")], args.precision)
+    copy.upload("position", s["position"])
+    copy.upload("id", np.arange(sim.n, dtype=np.uint32))
 
     dev_t, ref_t, grid_t = [], [], []
     for _ in range(args.repeats):
         dev_t.append(window(sim.step, args.steps, q.finish))
-        grid_t.append(window(lambda k: [sim.grid.update(copy) for _ in range(k)],
+        grid_t.append(window(lambda k: [sim.grid.update(copy, ()) for _ in range(k)],
                              args.steps, q.finish))
         ref_t.append(window(ref.step, args.ref_steps, lambda: None))
     n = sim.n

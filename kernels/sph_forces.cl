@@ -25,8 +25,8 @@
 // result does not depend on the work-group size. (On a CPU this is what makes
 // the gather run at SIMD width; PoCL does not vectorise the variable-length
 // neighbour loop across work-items.)
-// A gather: reads state at src (via the packed copy) and writes three scratch
-// buffers at index i only.
+// A gather: reads the sorted packed copy and ids (sph_pack.cl) and writes three
+// scratch buffers at index i only.
 #include "grid.h"
 #include "sph.h"
 
@@ -72,7 +72,7 @@ typedef realv __attribute__((aligned(sizeof(real)))) realv_unaligned;
 
 __kernel void sph_forces(const uint n, const uint n_fluid, __constant real *P, GRID_ARGS,
                          const uint stride, __global const real *restrict soa,
-                         __global const real *restrict position, __global const uint *restrict id,
+                         __global const uint *restrict sorted_id,
                          __global real *restrict accel, __global real *restrict drho_out,
                          __global real *restrict dt_limit) {
     const uint i = get_global_id(0);
@@ -87,7 +87,11 @@ __kernel void sph_forces(const uint n, const uint n_fluid, __constant real *P, G
     const __global real *vxs = soa + 2 * stride, *vys = soa + 3 * stride;
     const __global real *isrs = soa + 4 * stride, *pts = soa + 5 * stride;
 #endif
-    const real3 pi3 = LOAD3(position, i);
+#if SPH_DIM == 3
+    const real3 pi3 = (real3)(xs[i], ys[i], zs[i]);
+#else
+    const real3 pi3 = (real3)(xs[i], ys[i], (real)0);
+#endif
     const realv xi = xs[i], yi = ys[i], vxi = vxs[i], vyi = vys[i];
 #if SPH_DIM == 3
     const realv zi = zs[i], vzi = vzs[i];
@@ -128,7 +132,7 @@ __kernel void sph_forces(const uint n, const uint n_fluid, __constant real *P, G
     real drho_i = SPH_MASS * HSUM(drho);
     real limit = SPH_CFL * SPH_H / (SPH_C0 - HMIN(mu_min));
     vec_t a = (vec_t)(0);
-    if (id[i] < n_fluid) {
+    if (sorted_id[i] < n_fluid) {
 #if SPH_DIM == 3
         a = SPH_MASS * (vec_t)(HSUM(ax), HSUM(ay), HSUM(az)) + GRAVITY;
 #else

@@ -16,15 +16,16 @@
 // rho >= rho0 (Hughes & Graham 2010), so a wall never pulls fluid.
 // The current dt is read from the one-element buffer written by sph_timestep.
 // A stream pass: reads src and scratch, writes dst at index i only; the
-// *_prev outputs are the current values (the Verlet history). The history is the one
-// state this pass alone reads, so the grid does not reorder it: it is read in the
-// previous step's order through the grid's permutation (sorted slot i held the
-// particle at history_perm[i]), which saves two of the six reorder passes.
+// *_prev outputs are the current values (the Verlet history). The step does not
+// reorder the state: this pass reads it through permutations (sorted slot i holds the
+// particle at state_perm[i] of the state, history_perm[i] of the history; they differ
+// on Shepard steps, when the state was reordered and the history was not) and writes
+// every attribute, ids included, in sorted order. That replaces the reorder passes.
 #include "sph.h"
 
 __kernel void sph_integrate(const uint n, const uint n_fluid, __constant real *P,
                             __global const real *restrict dt_buf, const real dt_prev,
-                            const uint euler,
+                            const uint euler, __global const uint *restrict state_perm,
                             __global const real *restrict position, __global const real *restrict velocity,
                             __global const real *restrict density, __global const uint *restrict id,
                             __global const uint *restrict history_perm,
@@ -32,21 +33,23 @@ __kernel void sph_integrate(const uint n, const uint n_fluid, __constant real *P
                             __global const real *restrict density_prev,
                             __global const real *restrict accel, __global const real *restrict drho,
                             __global real *restrict position_dst, __global real *restrict velocity_dst,
-                            __global real *restrict density_dst,
+                            __global real *restrict density_dst, __global uint *restrict id_dst,
                             __global real *restrict velocity_prev_dst,
                             __global real *restrict density_prev_dst) {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real dt = dt_buf[0];
     const real span = euler ? dt : dt_prev + dt;
-    const real3 x = LOAD3(position, i), v = LOAD3(velocity, i);
-    const real rho = density[i];
+    const uint p = state_perm[i];
+    const real3 x = LOAD3(position, p), v = LOAD3(velocity, p);
+    const real rho = density[p];
+    const uint pid = id[p];
     const uint h = history_perm[i];
     const real3 v_old = euler ? v : LOAD3(velocity_prev, h);
     const real rho_old = euler ? rho : density_prev[h];
     real3 x_new = x, v_new = v;
     real rho_new = rho_old + span * drho[i];
-    if (id[i] < n_fluid) {
+    if (pid < n_fluid) {
         const real3 a = LOAD3(accel, i);
         x_new = x + dt * v + ((real)0.5 * dt * dt) * a;
         v_new = v_old + span * a;
@@ -56,6 +59,7 @@ __kernel void sph_integrate(const uint n, const uint n_fluid, __constant real *P
     STORE3(x_new, position_dst, i);
     STORE3(v_new, velocity_dst, i);
     density_dst[i] = rho_new;
+    id_dst[i] = pid;
     STORE3(v, velocity_prev_dst, i);
     density_prev_dst[i] = rho;
 }

@@ -56,11 +56,13 @@ def soa_layout(n: int, dim: int) -> tuple[int, int]:
 
 @dataclass
 class SPHPack(SPHPass):
-    """Structure-of-arrays copy of position, velocity, density and p/rho^2."""
+    """Structure-of-arrays copy of position, velocity, density and p/rho^2, and the ids,
+    in sorted order: reads the state through ``perm`` (sorted slot -> state index)."""
     name: str = "sph_pack"
-    reads: tuple = ("position", "velocity", "density")
-    writes_scratch: tuple = ("sph_soa",)
+    reads: tuple = ("position", "velocity", "density", "id")
+    writes_scratch: tuple = ("sph_soa", "sorted_id")
     dim: int = 2
+    perm: object = field(default=None, repr=False)
 
     def work_items(self, state) -> int:
         return soa_layout(state.n, self.dim)[0]
@@ -68,17 +70,18 @@ class SPHPack(SPHPass):
     def arguments(self, state, uniforms: StepUniforms) -> list:
         stride, nf = soa_layout(state.n, self.dim)
         real = np.dtype(self.real).itemsize
-        return [u32(state.n), u32(stride), self.table, state.src("position"),
-                state.src("velocity"), state.src("density"),
-                state.scratch_buffer("sph_soa", real * stride * nf)]
+        return [u32(state.n), u32(stride), self.table, self.perm, state.src("position"),
+                state.src("velocity"), state.src("density"), state.src("id"),
+                state.scratch_buffer("sph_soa", real * stride * nf),
+                state.scratch_buffer("sorted_id", 4 * state.n)]
 
 
 @dataclass
 class SPHForces(SPHPass):
     """Rates at time n: acceleration, drho/dt, and each particle's dt limit."""
     name: str = "sph_forces"
-    reads: tuple = ("position", "id")
-    reads_scratch: tuple = ("sph_soa",)
+    reads: tuple = ()
+    reads_scratch: tuple = ("sph_soa", "sorted_id")
     writes_scratch: tuple = ("accel", "drho", "dt_limit")
     gather: bool = True
     dim: int = 2
@@ -89,7 +92,7 @@ class SPHForces(SPHPass):
         stride, nf = soa_layout(n, self.dim)
         return ([u32(n), u32(self.n_fluid), self.table] + self.grid_args()
                 + [u32(stride), state.scratch_buffer("sph_soa", real * stride * nf),
-                   state.src("position"), state.src("id"),
+                   state.scratch_buffer("sorted_id", 4 * n),
                    state.scratch_buffer("accel", 3 * real * n),
                    state.scratch_buffer("drho", real * n),
                    state.scratch_buffer("dt_limit", real * n)])
@@ -125,23 +128,24 @@ class SPHTimestep(SPHPass):
 class SPHIntegrate(SPHPass):
     """Verlet (or, with ``euler``, forward Euler) step with dt from scratch ``dt``.
 
-    Reads velocity_prev/density_prev in the order before the last grid update (the
-    step sorts only ``SORTED_EACH_STEP``), through ``grid.permutation``."""
+    Reads the state through ``perm`` and the history (velocity_prev, density_prev)
+    through ``grid.permutation``, and writes every attribute in sorted order
+    (kernels/sph_integrate.cl)."""
     name: str = "sph_integrate"
     reads: tuple = ("position", "velocity", "density", "id", "velocity_prev", "density_prev")
-    writes: tuple = ("position", "velocity", "density", "velocity_prev", "density_prev")
+    writes: tuple = ("position", "velocity", "density", "id", "velocity_prev", "density_prev")
     reads_scratch: tuple = ("dt", "accel", "drho")
     dt_prev: float = 0.0
     euler: bool = True
+    perm: object = field(default=None, repr=False)
 
     def arguments(self, state, uniforms: StepUniforms) -> list:
         real = np.dtype(self.real).itemsize
         n = state.n
         src = [state.src(a) for a in self.reads]
-        # the history pair is not reordered by the grid: read through its permutation
         src.insert(self.reads.index("velocity_prev"), self.grid.permutation)
         return ([u32(n), u32(self.n_fluid), self.table, state.scratch_buffer("dt", real),
-                 self.real(self.dt_prev), u32(1 if self.euler else 0)]
+                 self.real(self.dt_prev), u32(1 if self.euler else 0), self.perm]
                 + src
                 + [state.scratch_buffer("accel", 3 * real * n),
                    state.scratch_buffer("drho", real * n)]

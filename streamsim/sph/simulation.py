@@ -1,14 +1,16 @@
 """SPHSimulation: the standalone driver of the weakly compressible SPH fluid.
 
 One step (docs/SPH.md):
-  1. NeighbourGrid.update: sort position, velocity, density, id by (cell, id)
-  2. every ``shepard_every`` steps: Shepard density re-initialisation (gather)
-  3. sph_pack (structure-of-arrays copy, p/rho^2), then sph_forces: a, drho/dt and
-     dt limits at time n (gather)
-  4. sph_timestep x2: dt = min(limits, viscous limit, dt_max), on the device
-  5. sph_integrate: Verlet with that dt (forward Euler on the first step and every
-     ``verlet_euler_every`` steps), a stream pass; swap the pairs
-  6. read dt back (4 bytes), advance the clock; dt == 0 means a NaN/Inf appeared.
+  1. NeighbourGrid.update: sort by (cell, id) -- keys and permutation only; every
+     ``shepard_every`` steps the state is also reordered and Shepard density
+     re-initialisation (a gather) runs on it
+  2. sph_pack: the sorted structure-of-arrays copy (p/rho^2, ids), read through the
+     permutation; then sph_forces: a, drho/dt and dt limits at time n (gather)
+  3. sph_timestep x2: dt = min(limits, viscous limit, dt_max), on the device
+  4. sph_integrate: Verlet with that dt (forward Euler on the first step and every
+     ``verlet_euler_every`` steps), a stream pass reading through the permutation and
+     writing every attribute in sorted order; swap the pairs
+  5. read dt back (4 bytes), advance the clock; dt == 0 means a NaN/Inf appeared.
 
 ``state()`` returns numpy arrays in particle-id order (fluid first), whatever
 order the device holds them in.
@@ -34,9 +36,10 @@ SPECS = [AttributeSpec("position", 3), AttributeSpec("velocity", 3),
          AttributeSpec("velocity_prev", 3), AttributeSpec("density_prev", 1)]
 
 
-# What the grid reorders each step: everything but the Verlet history, which only
-# sph_integrate reads, through the grid's permutation (kernels/sph_integrate.cl).
-SORTED_EACH_STEP = ("position", "velocity", "density", "id")
+# A step sorts by cell but reorders nothing: sph_pack and sph_integrate read the
+# state through the grid's permutation (kernels/sph_integrate.cl). Only on Shepard
+# steps, whose density gather reads the state itself, are these reordered first.
+SHEPARD_SORTED = ("position", "velocity", "density", "id")
 
 
 class SPHSimulation:
@@ -81,6 +84,10 @@ class SPHSimulation:
         self.reduce = [SPHTimestep(defines={}, cap=self.params.dt_cap, stage=s, **common)
                        for s in (0, 1)]
         self.integrate = SPHIntegrate(defines=self.params.defines(), **common)
+        # the permutation of a state already in sorted order (after a full reorder)
+        self._identity = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                                   hostbuf=np.arange(n, dtype=np.uint32))
+        self.pack.perm = self.integrate.perm = self._identity
         for p in (self.pack, self.forces, self.shepard, *self.reduce, self.integrate):
             p.build(ctx, precision)
         self._dt_host = np.zeros(1, dtype=self.real)
@@ -103,11 +110,15 @@ class SPHSimulation:
         st, q = self.state_, self.device.queue
         for _ in range(nsteps):
             u = StepUniforms(dt=self.dt, time=self.time, step=self.steps)
-            self.grid.update(st, SORTED_EACH_STEP)
             every = self.config.shepard_every
             if every and self.steps and self.steps % every == 0:
+                self.grid.update(st, SHEPARD_SORTED)
+                self.pack.perm = self.integrate.perm = self._identity
                 self._enqueue(self.shepard, u)
                 st.swap(self.shepard.writes)
+            else:
+                self.grid.update(st, ())
+                self.pack.perm = self.integrate.perm = self.grid.permutation
             self._enqueue(self.pack, u)
             self._enqueue(self.forces, u)
             for r in self.reduce:
