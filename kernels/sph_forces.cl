@@ -29,6 +29,11 @@
 // scratch buffers at index i only.
 #include "grid.h"
 #include "sph.h"
+// Contraction is allowed here (common.h turns it off for the passes that numpy repeats
+// bit for bit): the gather is checked against the float64 reference with float32
+// tolerances, a fused multiply-add rounds once instead of twice, and the neighbour
+// loop ran 7-16 % faster (interleaved timing at 2^16 and 2^18).
+#pragma OPENCL FP_CONTRACT ON
 
 #ifndef LANES
 #define LANES 8
