@@ -53,7 +53,7 @@ from ..build import build_log, build_pass, default_lanes, default_local_size, la
 from ..device import get_device
 from ..engine import Simulation
 from ..errors import StreamsimError
-from ..passes.base import global_size
+from ..passes.base import global_size, set_kernel_args
 from ..outputs import atomic_write_text, write_json
 from ..reference.fountain_numpy import FountainEmitter, NumpyFountain
 from ..scene import scene_from_dict
@@ -177,7 +177,7 @@ class HandGravity:
     def run(self, steps: int) -> float:
         t0 = time.perf_counter()
         for _ in range(steps):       # the same host calls per launch as Pass.enqueue
-            self.kernel.set_args(*self.uniform, *self.src, *self.dst)
+            set_kernel_args(self.kernel, [*self.uniform, *self.src, *self.dst])
             cl.enqueue_nd_range_kernel(self.queue, self.kernel, self.global_size, self.local)
             self.src, self.dst = self.dst, self.src
         self.queue.finish()

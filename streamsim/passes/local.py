@@ -88,7 +88,6 @@ class LocalPass(Pass):
         args += [state.dst(name) for name in self.writes]
         return args
 
-
     def enqueue(self, queue, state, uniforms: StepUniforms, local_size: int | None = None):
         """n // lanes work-items of ``lanes`` particles, then the n % lanes left over, one
         per work-item at a global offset (both read n and return past it)."""
