@@ -41,6 +41,16 @@ from .passes.base import Pass, StepUniforms, global_size, set_kernel_args
 MAX_CELLS = 2**31  # keys are uint32 and cell_start has NCELLS + 1 entries
 
 
+def max_digit_bits_for(n: int) -> int:
+    """Radix digit width for sorting n keys on a CPU: 10 bits while the sort's arrays
+    (keys and values in and out, 16 B per key) fit in a 2 MiB L2, n <= 2^17, else 8.
+    Measured on the dam break's 17-bit keys at 65,790 particles: 2 passes of 10 bits
+    1.18 ms against 3 of 6 bits 1.48 ms; at 262,718 (19 bits) 2 passes of 10 bits were
+    slower than 3 of 7 (5.39 against 4.93 ms): the scatter over 1024 buckets then
+    misses the cache."""
+    return 10 if n <= 2**17 else 8
+
+
 @dataclass
 class _GridPass(Pass):
     """A grid/sort pass: arguments are set by NeighbourGrid, not taken from the state."""

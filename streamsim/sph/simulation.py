@@ -24,7 +24,7 @@ import pyopencl as cl
 
 from ..device import Device, get_device
 from ..errors import NumericalError
-from ..grid import NeighbourGrid
+from ..grid import NeighbourGrid, max_digit_bits_for
 from ..passes.base import StepUniforms
 from ..state import AttributeSpec, DeviceState
 from .config import SPHConfig, SPHParameters
@@ -72,7 +72,8 @@ class SPHSimulation:
         lo, hi = grid_box(config, self.scene)
         self.grid = NeighbourGrid.for_box(ctx, queue, lo, hi, self.params.support,
                                           dim=config.dim, precision=precision,
-                                          local_size=local_size)
+                                          local_size=local_size,
+                                          max_digit_bits=max_digit_bits_for(n))
         mf = cl.mem_flags
         self.table = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
                                hostbuf=self.params.table(self.real))
