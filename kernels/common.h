@@ -1,7 +1,8 @@
-// common.h: the precision switch and small vector helpers shared by every pass.
+// common.h: the precision switch and small helpers shared by every pass.
 //
 // REAL is float or double (set by streamsim/build.py). Vector attributes are
-// packed (N,3) arrays of REAL, read with LOAD3 and written with STORE3.
+// packed (N,3) arrays of REAL, read with LOAD3 and written with STORE3 by the
+// one-particle passes (the per-particle passes use lanes.h's vec3 instead).
 // FP contraction is off so that float results are what numpy computes with
 // the same operation order (no silent FMA), which the reference tests rely on.
 #ifndef STREAMSIM_COMMON_H
@@ -15,10 +16,8 @@
 typedef REAL real;
 #ifdef REAL_IS_DOUBLE
 typedef double3 real3;
-typedef double4 real4;
 #else
 typedef float3 real3;
-typedef float4 real4;
 #endif
 
 // Component-wise rather than vload3/vstore3: PoCL does not inline its vload3,
@@ -58,16 +57,4 @@ typedef float4 real4;
 #else
 #define ALWAYS_INLINE inline
 #endif
-#define MAX0(x) ((x) > R(0.0) ? (x) : R(0.0))
-
-// Dot product in a fixed order (x, then y, then z), so numpy can repeat it
-// op for op; the builtin dot() may reorder or fuse.
-inline real dot3(real3 a, real3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-inline real norm3(real3 a) { return SQRT(dot3(a, a)); }
-inline real3 cross3(real3 a, real3 b) {
-    return (real3)(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
-}
-// Read three consecutive parameters P[k], P[k+1], P[k+2] as a vector.
-#define PARAM3(P, k) ((real3)((P)[(k)], (P)[(k) + 1], (P)[(k) + 2]))
-
 #endif

@@ -13,9 +13,9 @@
 //
 // streamsim/build.py sets LANES (1, 4, 8 or 16) and, for LANES > 1, the
 // shuffle masks LANE_* that turn three aligned vector loads of a packed (N, 3)
-// array into x, y, z vectors and back; streamsim/passes/local.py launches
-// n // LANES work-items and runs the remaining n % LANES particles through the
-// LANES = 1 build of the same pass, at a global offset.
+// array into x, y, z vectors and back; Pass.enqueue (streamsim/passes/base.py)
+// launches n // LANES work-items and runs the remaining n % LANES particles
+// through the LANES = 1 build of the same pass, at a global offset.
 #ifndef STREAMSIM_LANES_H
 #define STREAMSIM_LANES_H
 #include "common.h"
@@ -45,7 +45,6 @@ inline vec3 vec3_make(realv x, realv y, realv z) { vec3 r = {x, y, z}; return r;
 inline vec3 vec3_splat(real s) { return vec3_make((realv)s, (realv)s, (realv)s); }
 inline vec3 vec3_add(vec3 a, vec3 b) { return vec3_make(a.x + b.x, a.y + b.y, a.z + b.z); }
 inline vec3 vec3_sub(vec3 a, vec3 b) { return vec3_make(a.x - b.x, a.y - b.y, a.z - b.z); }
-inline vec3 vec3_neg(vec3 a) { return vec3_make(-a.x, -a.y, -a.z); }
 inline vec3 vec3_scale(realv s, vec3 a) { return vec3_make(s * a.x, s * a.y, s * a.z); }
 inline vec3 vec3_div(vec3 a, realv s) { return vec3_make(a.x / s, a.y / s, a.z / s); }
 inline vec3 vec3_mul(vec3 a, vec3 b) { return vec3_make(a.x * b.x, a.y * b.y, a.z * b.z); }

@@ -37,6 +37,7 @@ import pyopencl as cl
 from .build import default_local_size
 from .errors import SceneError
 from .passes.base import Pass, StepUniforms, global_size, set_kernel_args
+from .state import grown_buffer
 
 MAX_CELLS = 2**31  # keys are uint32 and cell_start has NCELLS + 1 entries
 
@@ -169,11 +170,7 @@ class NeighbourGrid:
         return p
 
     def _buffer(self, name: str, nbytes: int) -> cl.Buffer:
-        buf = self._buffers.get(name)
-        if buf is None or buf.size < nbytes:
-            buf = cl.Buffer(self.context, cl.mem_flags.READ_WRITE, max(nbytes, 4))
-            self._buffers[name] = buf
-        return buf
+        return grown_buffer(self.context, self._buffers, name, nbytes)
 
     def _chunking(self, n: int) -> tuple[int, int]:
         """(chunk, nchunks) of the radix passes: independent of the work-group size."""

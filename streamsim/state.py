@@ -45,6 +45,16 @@ class PingPong:
         self.src, self.dst = self.dst, self.src
 
 
+def grown_buffer(context: cl.Context, cache: dict, name: str, nbytes: int) -> cl.Buffer:
+    """cache[name], a device buffer of at least ``nbytes``: made on first use, replaced by
+    a larger one when a call asks for more, otherwise reused (no allocation per step)."""
+    buf = cache.get(name)
+    if buf is None or buf.size < nbytes:
+        buf = cl.Buffer(context, cl.mem_flags.READ_WRITE, max(nbytes, 4))
+        cache[name] = buf
+    return buf
+
+
 class DeviceState:
     """The buffers of one simulation; only the attributes a scene uses exist."""
 
@@ -89,11 +99,7 @@ class DeviceState:
 
     def scratch_buffer(self, name: str, nbytes: int) -> cl.Buffer:
         """A named scratch buffer, made once and reused every step."""
-        buf = self.scratch.get(name)
-        if buf is None or buf.size < nbytes:
-            buf = cl.Buffer(self.context, cl.mem_flags.READ_WRITE, max(nbytes, 1))
-            self.scratch[name] = buf
-        return buf
+        return grown_buffer(self.context, self.scratch, name, nbytes)
 
     # --- host transfer ---------------------------------------------------------
     def upload(self, name: str, array: np.ndarray) -> None:
