@@ -11,8 +11,8 @@ import argparse
 import statistics
 import time
 
-from streamsim.engine import Simulation
-from streamsim.scene import scene_from_dict
+from streamsim.core.scene import scene_from_dict
+from streamsim.core.simulation import Simulation
 
 
 def main():

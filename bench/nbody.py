@@ -5,7 +5,7 @@
 One problem per N: a Plummer sphere (seed 0), equal masses 1/N, G = 1,
 eps = 0.01. Each round times, interleaved, OpenCL float32, OpenCL float32
 with Kahan summation, OpenCL float64 and the blocked numpy float64 reference
-(streamsim/reference/nbody.py) once each, so that a noisy neighbour slows all
+(streamsim/families/nbody/reference.py) once each, so that a noisy neighbour slows all
 of them alike. One warm-up call of each (compilation, first touch) is not
 timed; every OpenCL time ends with queue.finish(). Reported: medians and
 min-max spread of pair interactions per second (N^2 per evaluation, self pairs
@@ -14,7 +14,7 @@ interaction, the ratio to numpy, and the norm-relative error of each
 accelerations array against OpenCL float64 (itself checked against numpy).
 
 numpy computes all N^2 accelerations too, but with Newton's third law (each
-pair's distance and r^-3 serve both bodies, see streamsim/reference/nbody.py),
+pair's distance and r^-3 serve both bodies, see streamsim/families/nbody/reference.py),
 which a gather cannot use; its rate is still counted as N^2 interactions per
 evaluation. At large N it is slow (11-18 s at N = 65536 here), so it is timed
 only in the rounds that fit in --numpy-seconds (at least one; the table gives
@@ -36,11 +36,11 @@ import pyopencl as cl
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from streamsim.device import get_device  # noqa: E402
-from streamsim.nbody import NBodyAccelerate  # noqa: E402
-from streamsim.passes.base import StepUniforms  # noqa: E402
-from streamsim.reference import nbody as ref  # noqa: E402
-from streamsim.state import AttributeSpec, DeviceState  # noqa: E402
+from streamsim.core.device import get_device  # noqa: E402
+from streamsim.core.passes.base import StepUniforms  # noqa: E402
+from streamsim.core.state import AttributeSpec, DeviceState  # noqa: E402
+from streamsim.families.nbody import reference as ref  # noqa: E402
+from streamsim.families.nbody.passes import NBodyAccelerate  # noqa: E402
 
 FLOPS_PER_PAIR = 20
 G, EPS = 1.0, 0.01
@@ -171,7 +171,7 @@ def main(argv=None) -> int:
                     help="time numpy in as many rounds as fit in this many seconds per N "
                          "(at least one)")
     ap.add_argument("--local-size", type=int, default=None,
-                    help="work-group size (default: the pass's own, streamsim.nbody.LOCAL_SIZE)")
+                    help="work-group size (default: the pass's own, streamsim.families.nbody.passes.LOCAL_SIZE)")
     ap.add_argument("--device", default=None, help="OpenCL device spec (default PoCL CPU)")
     ap.add_argument("--out", type=Path, default=None, help="folder for nbody.json")
     ap.add_argument("--quiet", action="store_true")

@@ -17,9 +17,9 @@ import time
 
 import numpy as np
 
-from streamsim.bandwidth import NumpyTriad, OpenCLTriad, summarize
-from streamsim.device import get_device
-from streamsim.reference.fountain_numpy import FountainEmitter, NumpyFountain
+from streamsim.bench.bandwidth import NumpyTriad, OpenCLTriad, summarize
+from streamsim.bench.fountain_numpy import FountainEmitter, NumpyFountain
+from streamsim.core.device import get_device
 
 COMMON = {"k_linear": 0.1, "restitution": 0.5, "friction": 0.1, "dt": 1e-3}
 YARDSTICK = "yardstick: whole-array loop, falling"

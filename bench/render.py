@@ -39,10 +39,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from streamsim.engine import Simulation  # noqa: E402
+from streamsim.core.scene import load_scene  # noqa: E402
+from streamsim.core.simulation import Simulation  # noqa: E402
 from streamsim.render.job import STAGES, RenderJob  # noqa: E402
-from streamsim.runner import RunOptions  # noqa: E402
-from streamsim.scene import load_scene  # noqa: E402
+from streamsim.run.runner import RunOptions  # noqa: E402
 
 
 def make_job(sim, out: Path, size: int) -> RenderJob:

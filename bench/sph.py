@@ -25,12 +25,12 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from streamsim.device import get_device                    # noqa: E402
-from streamsim.reference.sph import SPHReference             # noqa: E402
-from streamsim.sph import SPHConfig, SPHSimulation, build_particles   # noqa: E402
-from streamsim.sph.config import MM_A                        # noqa: E402
-from streamsim.sph.simulation import SPECS                   # noqa: E402
-from streamsim.state import DeviceState                      # noqa: E402
+from streamsim.core.device import get_device  # noqa: E402
+from streamsim.core.state import DeviceState  # noqa: E402
+from streamsim.families.sph import SPHConfig, SPHSimulation, build_particles  # noqa: E402
+from streamsim.families.sph.config import MM_A  # noqa: E402
+from streamsim.families.sph.reference import SPHReference  # noqa: E402
+from streamsim.families.sph.simulation import SPECS  # noqa: E402
 
 NUMPY_CKDTREE_MPS = {2**14: 1.0, 2**16: 0.8}   # the figures for this machine
 CYTHON_OPENMP_MPS = 2.0                         # 2D dam break, ~12k particles
@@ -139,7 +139,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=7, help="windows per side")
     ap.add_argument("--warmup", type=int, default=20, help="untimed device steps first")
     ap.add_argument("--precision", default="float32", choices=["float32", "float64"])
-    ap.add_argument("--device", default=None, help="device spec (streamsim.device)")
+    ap.add_argument("--device", default=None, help="device spec (streamsim.core.device)")
     ap.add_argument("--json", default=None, help="write the results here")
     args = ap.parse_args(argv)
     device = get_device(args.device)

@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from .errors import StreamsimError
+from streamsim.errors import StreamsimError
 
 
 def _log(msg: str) -> None:
@@ -35,8 +35,8 @@ def _add_common(p):
 
 
 def cmd_run(args) -> int:
-    from .runner import RunOptions, run_scene
-    from .scene import resolve_scene
+    from streamsim.core.scene import resolve_scene
+    from streamsim.run.runner import RunOptions, run_scene
     inject = None
     if args.inject_nan:
         step, _, index = args.inject_nan.partition(":")
@@ -62,14 +62,14 @@ def cmd_run(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from .build import format_define
-    from .engine import Simulation
-    from .runner import RunOptions, apply_overrides
-    from .scene import load_scene, resolve_scene
+    from streamsim.core.build import format_define
+    from streamsim.core.scene import load_scene, resolve_scene
+    from streamsim.core.simulation import Simulation
+    from streamsim.run.runner import RunOptions, apply_overrides
     scene = apply_overrides(load_scene(resolve_scene(args.scene)),
                             RunOptions(precision=args.precision))
     if scene.sph is not None:
-        from .sph.job import describe_sph
+        from streamsim.families.sph.job import describe_sph
         plan = describe_sph(scene, args.device, args.precision)
     else:
         sim = Simulation(scene, backend=args.backend, precision=args.precision, device=args.device)
@@ -110,7 +110,8 @@ def cmd_plan(args) -> int:
 
 def cmd_list(args) -> int:
     import tomllib
-    from .paths import SCENE_DIR
+
+    from streamsim.resources import SCENE_DIR
     folder = Path(args.folder) if args.folder else SCENE_DIR
     for path in sorted(folder.glob("*.toml")):
         try:
@@ -122,7 +123,7 @@ def cmd_list(args) -> int:
 
 
 def cmd_devices(args) -> int:
-    from .device import find_device, list_devices
+    from streamsim.core.device import find_device, list_devices
     devices = list_devices()
     if not devices:
         print("no OpenCL devices found")
@@ -136,10 +137,10 @@ def cmd_devices(args) -> int:
 
 
 def cmd_scene_docs(args) -> int:
-    from .scenedocs import scene_docs
+    from streamsim.core.scenedocs import scene_docs
     text = scene_docs()
     if args.out:
-        from .outputs import atomic_write_text
+        from streamsim.run.outputs import atomic_write_text
         atomic_write_text(args.out, text)
     else:
         print(text)
@@ -188,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_scene_docs)
 
     try:
-        from .bench.cli import add_bench_parser
+        from streamsim.bench.cli import add_bench_parser
         add_bench_parser(sub)
     except ImportError:
         pass

@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from streamsim.device import get_device
+from streamsim.core.device import get_device
 
 
 @pytest.fixture(scope="session")

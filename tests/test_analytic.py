@@ -1,11 +1,11 @@
-"""The exact solutions in streamsim/analytic.py, checked independently of their formulas:
+"""The exact solutions in streamsim/core/analytic.py, checked independently of their formulas:
 ODE residuals by central differences, conservation laws, periods, limits, and an
 adaptive high-order ODE solver (scipy's DOP853) at tight tolerance."""
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from streamsim.analytic import (
+from streamsim.core.analytic import (
     harmonic_energy,
     harmonic_oscillator,
     kepler_angular_momentum,
@@ -226,7 +226,7 @@ def test_linear_drag_series_and_closed_form_agree_at_the_switch():
     # phi2 switches from its Taylor series to the closed form at |k t| = 0.5. The closed
     # form loses ~4 eps / z to cancellation (3e-15 at z = 0.3), the series is exact to
     # 1e-18: their difference near the switch must stay within that.
-    from streamsim.analytic import _PHI2_SERIES, _phi2
+    from streamsim.core.analytic import _PHI2_SERIES, _phi2
     z = np.linspace(0.3, 0.7, 401)
     series = np.polynomial.polynomial.polyval(z, _PHI2_SERIES)
     closed = (z + np.expm1(-z)) / z ** 2

@@ -3,14 +3,14 @@ import numpy as np
 import pyopencl as cl
 import pytest
 
-from streamsim.bandwidth import (
+from streamsim.bench.bandwidth import (
     TRIAD_WIDTHS,
     measure_numpy_triad,
     measure_triad,
     measure_triads,
     summarize,
 )
-from streamsim.build import build_pass
+from streamsim.core.build import build_pass
 
 KEYS = {"gbps_median", "gbps_spread", "gbps_p25", "gbps_p75", "gbps_min", "gbps_max",
         "gbps_samples", "seconds_median", "bytes_per_array", "elements", "bytes_counted",

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from streamsim.cli import main
-from streamsim.outputs import read_csv
+from streamsim.run.outputs import read_csv
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

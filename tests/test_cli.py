@@ -7,10 +7,10 @@ import sys
 import numpy as np
 import pytest
 
-from streamsim import outputs
 from streamsim.cli import main
-from streamsim.outputs import read_csv, read_npz
-from streamsim.paths import SCENE_DIR
+from streamsim.resources import SCENE_DIR
+from streamsim.run import outputs
+from streamsim.run.outputs import read_csv, read_npz
 
 LOCAL_SCENES = ["fountain", "box", "swirl"]
 
@@ -152,7 +152,7 @@ def test_bad_option_values_are_exit_2(tmp_path, capsys):
 
 
 def test_scene_docs_are_current():
-    from streamsim.scenedocs import scene_docs
-    from streamsim.paths import ROOT
+    from streamsim.core.scenedocs import scene_docs
+    from streamsim.resources import ROOT
     assert (ROOT / "docs" / "SCENES.md").read_text() == scene_docs(), \
         "regenerate with: streamsim scene-docs --out docs/SCENES.md"

@@ -2,13 +2,12 @@
 import dataclasses
 
 import pytest
-
-from streamsim.device import Device, find_device, list_devices
-from streamsim.engine import Simulation
-from streamsim.errors import DeviceError
-from streamsim.scene import scene_from_dict
-
 from scenes_for_tests import scene_dict
+
+from streamsim.core.device import Device, find_device, list_devices
+from streamsim.core.scene import scene_from_dict
+from streamsim.core.simulation import Simulation
+from streamsim.errors import DeviceError
 
 
 def test_default_is_pocl_cpu(monkeypatch):

@@ -1,4 +1,4 @@
-"""The pre-run dt check (streamsim/stability.py: check_scene_dt) wired into `streamsim run`:
+"""The pre-run dt check (streamsim/core/stability.py: check_scene_dt) wired into `streamsim run`:
 an unstable step is refused with exit 2 and the dt to use, --allow-unstable runs it, a
 stable scene passes silently; the scene terms the check reads."""
 import re
@@ -6,10 +6,10 @@ import re
 import pytest
 
 from streamsim.cli import main
+from streamsim.core.scene import scene_from_dict
+from streamsim.core.stability import check_scene_dt, oscillator_limit
 from streamsim.errors import SceneError
-from streamsim.outputs import read_npz
-from streamsim.scene import scene_from_dict
-from streamsim.stability import check_scene_dt, oscillator_limit
+from streamsim.run.outputs import read_npz
 
 SPRING = """description = "spring"
 integrator = "{integrator}"
@@ -110,8 +110,8 @@ def test_what_the_check_reads():
 
 
 def test_every_bundled_scene_passes_the_check():
-    from streamsim.paths import SCENE_DIR
-    from streamsim.scene import load_scene
+    from streamsim.core.scene import load_scene
+    from streamsim.resources import SCENE_DIR
     for path in sorted(SCENE_DIR.glob("*.toml")):
         try:
             s = load_scene(path)

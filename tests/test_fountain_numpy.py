@@ -1,4 +1,4 @@
-"""The benchmark's numpy fountain (streamsim/reference/fountain_numpy.py): its step against
+"""The benchmark's numpy fountain (streamsim/bench/fountain_numpy.py): its step against
 a per-particle loop written from the documented equations, closed forms, and invariance
 under chunk size and response path."""
 import math
@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-import streamsim.reference.fountain_numpy as fountain
-from streamsim.reference.fountain_numpy import FountainEmitter, NumpyFountain
+import streamsim.bench.fountain_numpy as fountain
+from streamsim.bench.fountain_numpy import FountainEmitter, NumpyFountain
 
 G = np.array([0.0, -9.81, 0.0])
 

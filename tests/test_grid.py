@@ -9,8 +9,8 @@ to the radius is the same on both sides and equality can be exact.
 import numpy as np
 import pytest
 
-from streamsim.grid import NeighbourGrid
-from streamsim.state import AttributeSpec, DeviceState
+from streamsim.core.grid import NeighbourGrid
+from streamsim.core.state import AttributeSpec, DeviceState
 
 REAL = {"float32": np.float32, "float64": np.float64}
 SPECS = [AttributeSpec("position", 3), AttributeSpec("velocity", 3), AttributeSpec("tag", 1),

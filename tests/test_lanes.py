@@ -9,12 +9,12 @@ the same runs: a wrong mask moves a component to another particle.
 """
 import numpy as np
 import pytest
-
 from scenes_for_tests import FEATURES, SHAPES, scene_dict
-from streamsim.build import default_lanes, lane_defines
-from streamsim.engine import Simulation
+
+from streamsim.core.build import default_lanes, lane_defines
+from streamsim.core.scene import scene_from_dict
+from streamsim.core.simulation import Simulation
 from streamsim.errors import StreamsimError
-from streamsim.scene import scene_from_dict
 
 N_WITH_TAIL = 1000 + 13           # 1013 = 63 blocks of 16 + a tail of 5
 STEPS = 12

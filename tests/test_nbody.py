@@ -10,10 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from streamsim.engine import Simulation
-from streamsim.integrators import INTEGRATORS
-from streamsim.paths import SCENE_DIR
-from streamsim.scene import load_scene
+from streamsim.core.integrators import INTEGRATORS
+from streamsim.core.scene import load_scene
+from streamsim.core.simulation import Simulation
+from streamsim.resources import SCENE_DIR
 
 KEPLER = load_scene(SCENE_DIR / "kepler.toml")
 T = 2 * math.pi

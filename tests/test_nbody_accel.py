@@ -1,7 +1,7 @@
 """The N-body gather (kernels/nbody_accelerate.cl, nbody_potential.cl) against numpy.
 
 Every comparison is a relative norm against the float64 O(N^2) reference
-(streamsim/reference/nbody.py) evaluated at the *same* positions the device
+(streamsim/families/nbody/reference.py) evaluated at the *same* positions the device
 saw (float32 positions are rounded first), so only the kernel's arithmetic is
 measured. Tolerances come from one helper, ``sum_tol``:
 
@@ -20,11 +20,11 @@ import numpy as np
 import pyopencl as cl
 import pytest
 
+from streamsim.core.passes.base import StepUniforms
+from streamsim.core.state import AttributeSpec, DeviceState
 from streamsim.errors import SceneError
-from streamsim.nbody import NBodyAccelerate, NBodyPotential, nbody_diagnostics
-from streamsim.passes.base import StepUniforms
-from streamsim.reference import nbody as ref
-from streamsim.state import AttributeSpec, DeviceState
+from streamsim.families.nbody import reference as ref
+from streamsim.families.nbody.passes import NBodyAccelerate, NBodyPotential, nbody_diagnostics
 
 UNIFORMS = StepUniforms(0.0, 0.0, 0)
 ULP = {"float32": 2.0 ** -24, "float64": 2.0 ** -53}   # unit roundoff

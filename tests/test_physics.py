@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from streamsim.engine import Simulation
-from streamsim.integrators import INTEGRATORS
-from streamsim.scene import scene_from_dict
+from streamsim.core.integrators import INTEGRATORS
+from streamsim.core.scene import scene_from_dict
+from streamsim.core.simulation import Simulation
 
 
 def orbit_scene(integrator, dt, steps):

@@ -16,11 +16,10 @@ import dataclasses
 
 import numpy as np
 import pytest
-
-from streamsim.engine import Simulation
-from streamsim.scene import scene_from_dict
-
 from scenes_for_tests import SHAPES, scene_dict
+
+from streamsim.core.scene import scene_from_dict
+from streamsim.core.simulation import Simulation
 
 CASES = [
     (("gravity",), "symplectic_euler"),

@@ -14,15 +14,16 @@ import sys
 import numpy as np
 import pytest
 
+from streamsim.core.passes.base import StepUniforms
+from streamsim.core.state import AttributeSpec, DeviceState
 from streamsim.errors import RenderUnavailable
-from streamsim.passes.base import StepUniforms
-from streamsim.reference import kinematic as kref
-from streamsim.reference.render import DEAD, pack_render as pack_reference
+from streamsim.families.kinematic import reference as kref
+from streamsim.families.kinematic.passes import ATTRIBUTES, Morph, Wave
 from streamsim.render import colormap
 from streamsim.render.camera import auto_frame, look_at, perspective
-from streamsim.render.kinematic import ATTRIBUTES, Morph, Wave
 from streamsim.render.pack import PackRender
-from streamsim.state import AttributeSpec, DeviceState
+from streamsim.render.reference import DEAD
+from streamsim.render.reference import pack_render as pack_reference
 
 PRECISIONS = ["float32", "float64"]
 EPS32 = float(np.finfo(np.float32).eps)

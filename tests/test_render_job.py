@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from streamsim.cli import main
-from streamsim.engine import Simulation
+from streamsim.core.scene import load_scene, scene_from_dict
+from streamsim.core.simulation import Simulation
 from streamsim.errors import SceneError
-from streamsim.paths import SCENE_DIR
-from streamsim.reference import kinematic as kref
-from streamsim.scene import load_scene, scene_from_dict
+from streamsim.families.kinematic import reference as kref
+from streamsim.resources import SCENE_DIR
 
 # A few hundred fountain particles: 20 steps at every = 10 are frames 0, 1, 2.
 SMALL_FOUNTAIN = ((SCENE_DIR / "fountain.toml").read_text()

@@ -2,7 +2,7 @@
 and the OpenCL emitter's draws against the numpy twin."""
 import numpy as np
 
-from streamsim.rng import philox4x32_10, uniform24
+from streamsim.core.rng import philox4x32_10, uniform24
 
 
 def test_philox_known_answers():
@@ -29,7 +29,7 @@ def test_uniform24_range_and_mean():
 
 def test_sincos_turns_is_accurate_to_a_few_ulps():
     # Taylor truncation ~1e-18 plus ~10 rounding steps of Horner: within 8 ulps of 1
-    from streamsim.rng import sincos_turns
+    from streamsim.core.rng import sincos_turns
     u = np.random.default_rng(0).uniform(size=100_000)
     u = np.concatenate([u, [0.0, 0.25, 0.5, 0.75, 1 - 2 ** -24]])
     for dtype, ulp in ((np.float64, 2.0 ** -52), (np.float32, 2.0 ** -23)):

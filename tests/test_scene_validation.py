@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from streamsim.cli import main
+from streamsim.core.scene import load_scene
 from streamsim.errors import SceneError
-from streamsim.paths import SCENE_DIR
-from streamsim.scene import load_scene
+from streamsim.resources import SCENE_DIR
 
 BROKEN = sorted((Path(__file__).parent / "broken_scenes").glob("*.toml"))
 
@@ -69,7 +69,7 @@ def test_bad_initial_state_file(tmp_path, arrays, complaint):
     scene = tmp_path / "s.toml"
     scene.write_text('description = "file"\n[particles]\nlayout = "file"\nfile = "init.npz"\n'
                      '[time]\ndt = 0.01\n')
-    from streamsim.engine import Simulation
+    from streamsim.core.simulation import Simulation
     with pytest.raises(SceneError, match=complaint.replace("[", r"\[")):
         Simulation(load_scene(scene), backend="numpy")
 
@@ -81,7 +81,7 @@ def test_initial_state_from_file(tmp_path):
     scene = tmp_path / "s.toml"
     scene.write_text('description = "file"\n[particles]\nlayout = "file"\nfile = "init.npz"\n'
                      '[time]\ndt = 0.01\n')
-    from streamsim.engine import Simulation
+    from streamsim.core.simulation import Simulation
     sim = Simulation(load_scene(scene), backend="numpy")
     assert np.array_equal(sim.state()["position"], x)
 
@@ -93,6 +93,6 @@ def test_pickled_npz_is_refused(tmp_path):
     scene = tmp_path / "s.toml"
     scene.write_text('description = "file"\n[particles]\nlayout = "file"\nfile = "init.npz"\n'
                      '[time]\ndt = 0.01\n')
-    from streamsim.engine import Simulation
+    from streamsim.core.simulation import Simulation
     with pytest.raises(SceneError, match="cannot read"):
         Simulation(load_scene(scene), backend="numpy")

@@ -23,11 +23,11 @@ import pyopencl as cl
 import pytest
 
 from streamsim.errors import NumericalError, SceneError
-from streamsim.paths import KERNEL_DIR, SCENE_DIR
-from streamsim.reference.sph import SPHReference
-from streamsim.sph import SPHConfig, SPHSimulation, write_surge_front
-from streamsim.sph.config import SIGMA, TABLE, SPHParameters
-from streamsim.sph.surge import MARTIN_MOYCE, dimensionless
+from streamsim.families.sph import SPHConfig, SPHSimulation, write_surge_front
+from streamsim.families.sph.config import SIGMA, TABLE, SPHParameters
+from streamsim.families.sph.reference import SPHReference
+from streamsim.families.sph.surge import MARTIN_MOYCE, dimensionless
+from streamsim.resources import KERNEL_DIR, SCENE_DIR
 
 A = 0.05715   # Martin & Moyce column width
 
@@ -301,7 +301,7 @@ def _bytes(queue, buf):
 def test_sph_passes_follow_the_stream_rule(device, precision):
     """Outputs pre-filled with all-ones (a NaN no arithmetic makes) are all
     overwritten; every input buffer is bit-identical afterwards."""
-    from streamsim.passes.base import StepUniforms
+    from streamsim.core.passes.base import StepUniforms
     sim = SPHSimulation(dambreak(res=8), device=device, precision=precision)
     sim.step(12)
     st, q = sim.state_, device.queue

@@ -4,8 +4,8 @@ import json
 import numpy as np
 
 from streamsim.cli import main
-from streamsim.outputs import read_csv, read_npz
-from streamsim.paths import SCENE_DIR
+from streamsim.resources import SCENE_DIR
+from streamsim.run.outputs import read_csv, read_npz
 
 
 def scene_copy(tmp_path, every=40):

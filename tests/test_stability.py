@@ -1,4 +1,4 @@
-"""Stability limits (streamsim/stability.py) against textbook integrators written out here,
+"""Stability limits (streamsim/core/stability.py) against textbook integrators written out here,
 closed forms, and brute-force runs just below and just above each limit."""
 import math
 import re
@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from streamsim.errors import SceneError
-from streamsim.integrators import INTEGRATORS
-from streamsim.stability import (
+from streamsim.core.integrators import INTEGRATORS
+from streamsim.core.stability import (
     check_dt,
     drag_limit,
     euler_growth_dt,
@@ -21,6 +20,7 @@ from streamsim.stability import (
     sph_dt_terms,
     step_matrix,
 )
+from streamsim.errors import SceneError
 
 CBRT2 = 2 ** (1 / 3)
 W1, W0 = 1 / (2 - CBRT2), -CBRT2 / (2 - CBRT2)       # Yoshida (1990) triple jump

@@ -8,12 +8,11 @@ be bit-identical to before.
 import numpy as np
 import pyopencl as cl
 import pytest
-
-from streamsim.engine import Simulation
-from streamsim.passes.base import StepUniforms
-from streamsim.scene import scene_from_dict
-
 from scenes_for_tests import scene_dict
+
+from streamsim.core.passes.base import StepUniforms
+from streamsim.core.scene import scene_from_dict
+from streamsim.core.simulation import Simulation
 
 VARIANTS = [
     (("gravity",), "symplectic_euler", {}),
@@ -43,8 +42,9 @@ def test_every_pass_writes_only_its_outputs(device, features, integrator, top, f
 @pytest.mark.parametrize("integrator", ["leapfrog", "yoshida4", "rk4", "euler"])
 def test_gather_plans_follow_the_stream_rule(device, integrator):
     import dataclasses
-    from streamsim.paths import SCENE_DIR
-    from streamsim.scene import load_scene
+
+    from streamsim.core.scene import load_scene
+    from streamsim.resources import SCENE_DIR
     scene = load_scene(SCENE_DIR / "kepler.toml").replace(integrator=integrator)
     if integrator == "rk4":     # with a boundary and a local force too
         scene = scene_from_dict(dict(scene_dict(("boundaries",), "rk4"),

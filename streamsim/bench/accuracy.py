@@ -1,6 +1,6 @@
 """``streamsim bench accuracy``: run time against error on problems with exact solutions.
 
-Problems (exact solutions from streamsim/analytic.py):
+Problems (exact solutions from streamsim/core/analytic.py):
 
 * ``oscillator``: 16 particles on the spring a = -k x (k = 1, w = 1), random
   starts in [-1, 1]^3 x [-1, 1]^3, T = 12 (1.9 periods); position error
@@ -40,14 +40,23 @@ import time
 
 import numpy as np
 
-from .. import analytic
-from ..device import get_device
-from ..engine import Simulation
-from ..integrators import INTEGRATORS
-from ..outputs import atomic_write_bytes, atomic_write_text, write_csv, write_json
-from ..paths import SCENE_DIR
-from ..scene import load_scene, scene_from_dict
-from .common import Progress, environment, irregular_steps, log, md_table, png_bytes, pyplot, sig
+from streamsim.bench.common import (
+    Progress,
+    environment,
+    irregular_steps,
+    log,
+    md_table,
+    png_bytes,
+    pyplot,
+    sig,
+)
+from streamsim.core import analytic
+from streamsim.core.device import get_device
+from streamsim.core.integrators import INTEGRATORS
+from streamsim.core.scene import load_scene, scene_from_dict
+from streamsim.core.simulation import Simulation
+from streamsim.resources import SCENE_DIR
+from streamsim.run.outputs import atomic_write_bytes, atomic_write_text, write_csv, write_json
 
 SAMPLES = 24
 FIT_FLOOR, FIT_CEILING = 1e-11, 0.2
@@ -363,7 +372,7 @@ def run(out, quick: bool = False, problems=None, integrators=None, precisions=No
     timing_repeats = 1 if quick else 2
     for name in problems:
         if name not in PROBLEMS:
-            from ..errors import StreamsimError
+            from streamsim.errors import StreamsimError
             raise StreamsimError(f"bench accuracy: unknown problem {name!r}; known: "
                                  f"{', '.join(PROBLEMS)}")
     dev = get_device(device) if "opencl" in backends else None

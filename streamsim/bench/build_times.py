@@ -17,14 +17,14 @@ import subprocess
 import sys
 import tempfile
 
-from ..paths import SCENE_DIR
+from streamsim.resources import SCENE_DIR
 
 CHILD = r"""
 import json, sys, time
-from streamsim.build import build_log
-from streamsim.device import get_device
-from streamsim.plan import build_plan
-from streamsim.scene import load_scene, scene_from_dict
+from streamsim.core.build import build_log
+from streamsim.core.device import get_device
+from streamsim.core.plan import build_plan
+from streamsim.core.scene import load_scene, scene_from_dict
 spec = json.loads(sys.argv[1])
 scene = scene_from_dict(spec["scene"]) if spec.get("scene") else load_scene(spec["path"])
 dev = get_device(spec.get("device"))

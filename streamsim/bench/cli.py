@@ -32,21 +32,21 @@ def _positive(kind):
 
 
 def cmd_throughput(args) -> int:
-    from .throughput import run
+    from streamsim.bench.throughput import run
     run(Path(args.out), quick=args.quick, sizes=args.sizes, repeats=args.repeats,
         min_seconds=args.min_seconds, build_repeats=args.build_repeats, device=args.device)
     return 0
 
 
 def cmd_accuracy(args) -> int:
-    from .accuracy import run
+    from streamsim.bench.accuracy import run
     run(Path(args.out), quick=args.quick, problems=args.problems, integrators=args.integrators,
         precisions=args.precisions, backends=args.backends, device=args.device)
     return 0
 
 
 def cmd_stress(args) -> int:
-    from .stress import run
+    from streamsim.bench.stress import run
     run(Path(args.out), quick=args.quick, steps=args.steps, device=args.device)
     return 0
 

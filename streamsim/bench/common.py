@@ -105,7 +105,7 @@ class Progress:
 
 
 def environment(device=None) -> dict:
-    from ..runner import library_versions
+    from streamsim.run.runner import library_versions
     env = {"host": platform.node(), "machine": platform.machine(),
            "processor": platform.processor(), "python": platform.python_version(),
            "versions": library_versions(),

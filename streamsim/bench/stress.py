@@ -27,7 +27,7 @@ Sections (all on the OpenCL device, each a small scene built here):
    at distance 0) and 0.01, leapfrog dt = 1e-3.
 4. **dt sweep**: a spring (w = 1, one particle from x = 1 at rest) for w dt
    from 0.1 to 3.5 and just below/above each integrator's limit
-   (streamsim/stability.py): the largest energy growth E/E0 over the run, and
+   (streamsim/core/stability.py): the largest energy growth E/E0 over the run, and
    the verdict of the pre-run check (``check_scene_dt``: ok / warn / refuse);
    a softened N-body pair (eps = 0.01, w0 = sqrt(G (m1 + m2) / eps^3) = 1000)
    around w0 dt = 2; the SPH Courant-factor check (verdicts only: the SPH
@@ -51,16 +51,31 @@ import time
 
 import numpy as np
 
-from .. import analytic
-from ..device import get_device
-from ..engine import Simulation
-from ..errors import SceneError
-from ..integrators import INTEGRATORS
-from ..outputs import (atomic_write_bytes, atomic_write_text, read_npz, write_csv, write_json)
-from ..paths import SCENE_DIR
-from ..scene import load_scene, scene_from_dict
-from ..stability import check_scene_dt, oscillator_limit
-from .common import Progress, environment, irregular_steps, log, md_table, png_bytes, pyplot, sig
+from streamsim.bench.common import (
+    Progress,
+    environment,
+    irregular_steps,
+    log,
+    md_table,
+    png_bytes,
+    pyplot,
+    sig,
+)
+from streamsim.core import analytic
+from streamsim.core.device import get_device
+from streamsim.core.integrators import INTEGRATORS
+from streamsim.core.scene import load_scene, scene_from_dict
+from streamsim.core.simulation import Simulation
+from streamsim.core.stability import check_scene_dt, oscillator_limit
+from streamsim.errors import SceneError
+from streamsim.resources import SCENE_DIR
+from streamsim.run.outputs import (
+    atomic_write_bytes,
+    atomic_write_text,
+    read_npz,
+    write_csv,
+    write_json,
+)
 
 PERIOD = 2 * math.pi
 ECC = 0.5
@@ -421,7 +436,7 @@ def plot_dt(rows, pair_rows) -> bytes:
 
 # --- 5. through the CLI -----------------------------------------------------------------
 def _cli(args) -> tuple[int, str]:
-    from ..cli import main
+    from streamsim.cli import main
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
         code = main([str(a) for a in args])

@@ -7,7 +7,7 @@ What runs, at each N (default 2^16, 2^18, 2^20, 2^22), in one process:
   speed 4-5 m/s, lifetimes 1.5-2.5 s), gravity, linear drag k = 0.1 /s and an
   absorbing ground plane (restitution 0, friction 1: a particle stops where it
   lands), dt = 1 ms. It is the physics of ``NumpyFountain`` with its
-  ``FountainEmitter`` (streamsim/reference/fountain_numpy.py), and it starts
+  ``FountainEmitter`` (streamsim/bench/fountain_numpy.py), and it starts
   from NumpyFountain's own initial state (ages spread over the lifetimes, each
   particle where its flight would have taken it, landed ones at rest on the
   ground), so both sides run the same regime. The absorbing ground makes that
@@ -22,7 +22,7 @@ What runs, at each N (default 2^16, 2^18, 2^20, 2^22), in one process:
   PoCL alike (bench/README.md).
 * **numpy**: ``NumpyFountain``, the careful numpy implementation (ufuncs into
   preallocated arrays, cache blocking, gather/scatter of the plane hits).
-* **triad**: the STREAM triad on the same OpenCL device (streamsim/bandwidth.py)
+* **triad**: the STREAM triad on the same OpenCL device (streamsim/bench/bandwidth.py)
   with 3 arrays of (plan bytes per particle-step x N / 3) bytes, so that one
   triad moves as many bytes as one engine step and sees the same cache regime.
 * **skip check**: a gravity-only scene through the engine against
@@ -48,17 +48,23 @@ import time
 import numpy as np
 import pyopencl as cl
 
-from ..bandwidth import OpenCLTriad
-from ..build import build_log, build_pass, default_lanes, default_local_size, lane_defines
-from ..device import get_device
-from ..engine import Simulation
-from ..errors import StreamsimError
-from ..passes.base import global_size, set_kernel_args
-from ..outputs import atomic_write_text, write_json
-from ..reference.fountain_numpy import FountainEmitter, NumpyFountain
-from ..scene import scene_from_dict
-from . import build_times
-from .common import Progress, environment, log, md_table, sig, stats
+from streamsim.bench import build_times
+from streamsim.bench.bandwidth import OpenCLTriad
+from streamsim.bench.common import Progress, environment, log, md_table, sig, stats
+from streamsim.bench.fountain_numpy import FountainEmitter, NumpyFountain
+from streamsim.core.build import (
+    build_log,
+    build_pass,
+    default_lanes,
+    default_local_size,
+    lane_defines,
+)
+from streamsim.core.device import get_device
+from streamsim.core.passes.base import global_size, set_kernel_args
+from streamsim.core.scene import scene_from_dict
+from streamsim.core.simulation import Simulation
+from streamsim.errors import StreamsimError
+from streamsim.run.outputs import atomic_write_text, write_json
 
 DT = 1e-3
 G = (0.0, -9.81, 0.0)

@@ -28,8 +28,8 @@ Creating a ``FrameRenderer`` creates the GL context (``context.create_context``)
 importing this package does not import moderngl. Without EGL it raises
 ``streamsim.errors.RenderUnavailable`` (exit 2). See docs/RENDERING.md.
 """
-from .pack import PackRender
-from .renderer import FrameRenderer
-from .video import frame_path, progress, write_png, write_video
+from streamsim.render.pack import PackRender
+from streamsim.render.renderer import FrameRenderer
+from streamsim.render.video import frame_path, progress, write_png, write_video
 
 __all__ = ["FrameRenderer", "PackRender", "frame_path", "progress", "write_png", "write_video"]

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import SceneError
+from streamsim.errors import SceneError
 
 
 def look_at(eye, target, up) -> np.ndarray:

@@ -12,7 +12,7 @@ tests simulate a machine without EGL.
 """
 from __future__ import annotations
 
-from ..errors import RenderUnavailable
+from streamsim.errors import RenderUnavailable
 
 GL_REQUIRE = 330
 MESSAGE = "rendering needs headless OpenGL 3.3 through EGL (libEGL + Mesa): "

@@ -1,6 +1,6 @@
 """``RenderJob``: the render pass of a ``streamsim run --render`` (or ``--video``).
 
-The runner (streamsim/runner.py) makes one with ``RenderJob.for_run(run)``
+The runner (streamsim/run/runner.py) makes one with ``RenderJob.for_run(run)``
 after the initial state is loaded, calls ``frame(sim)`` every ``every`` steps
 inside its step loop (whose progress bar shows the frames' cost too), then
 ``finish()`` and ``summary()`` (the ``render`` entry of run.json).
@@ -9,7 +9,7 @@ One frame:
 
 1. **pack** — on the OpenCL backend the stream pass ``pack_render`` runs over
    the device state (``sim.backend.state``) into the float32 scratch buffer;
-   on the numpy backend ``streamsim.reference.render.pack_render`` packs
+   on the numpy backend ``streamsim.render.reference.pack_render`` packs
    ``sim.state()`` (reading the state is then the *download*);
 2. **download** — the packed (n, 4) float32 arrays to the host;
 3. **draw** — ``FrameRenderer.render``: texture upload, draw, read-back;
@@ -28,13 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SceneError
-from ..params import unit
-from ..passes.base import StepUniforms
-from ..reference.render import pack_render as pack_reference
-from ..scene import Box, Gravity, Plane, Render, Scene, Sphere
-from .pack import PackRender, parse_colour_by
-from .video import frame_path, progress, write_png, write_video
+from streamsim.core.params import unit
+from streamsim.core.passes.base import StepUniforms
+from streamsim.core.scene import Box, Gravity, Plane, Render, Scene, Sphere
+from streamsim.errors import SceneError
+from streamsim.render.pack import PackRender, parse_colour_by
+from streamsim.render.reference import pack_render as pack_reference
+from streamsim.render.video import frame_path, progress, write_png, write_video
 
 FRAMES_DIR = "frames"
 SIZE_RANGE = (16, 8192)          # as the scene schema's render.width / render.height
@@ -130,7 +130,7 @@ class RenderJob:
         self.seconds["video"] = 0.0
         self.frames = 0
         self.last_index: int | None = None
-        from .context import describe
+        from streamsim.render.context import describe
         self.gl_renderer = describe(renderer.ctx)
 
     @classmethod
@@ -143,7 +143,7 @@ class RenderJob:
         if video is not None and video.suffix.lower() not in (".mp4", ".gif"):
             raise SceneError(f"--video: must end in .mp4 or .gif, got {video.name}")
         if scene.kinematic is not None:
-            from .kinematic_plan import colour_by as kinematic_colour_by
+            from streamsim.families.kinematic.family import colour_by as kinematic_colour_by
             colour_by = cfg.colour_by if cfg.colour_by == "none" else kinematic_colour_by(scene)
         else:
             colour_by = cfg.colour_by
@@ -162,7 +162,7 @@ class RenderJob:
         light = dict(direction=cfg.light) if scene.render is not None else None
         colour_range = None if cfg.colour_range == (0.0, 0.0) else cfg.colour_range
 
-        from .renderer import FrameRenderer   # the GL context: only now, only here
+        from streamsim.render.renderer import FrameRenderer  # the GL context: only now, only here
         renderer = FrameRenderer(width, height, camera=camera, light=light, colour_by=colour_by,
                                  colour_range=colour_range, radius=cfg.radius, planes=planes,
                                  spheres=spheres, bounds=bounds)

@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyopencl as cl
 
-from ..errors import SceneError
-from ..passes.base import Pass, StepUniforms
+from streamsim.core.passes.base import Pass, StepUniforms
+from streamsim.errors import SceneError
 
 COMPONENTS = {"x": 0, "y": 1, "z": 2}
 LIFETIME_ATTRIBUTES = ("age", "lifetime", "births")

@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SceneError, StreamsimError
-from ..reference.render import DEAD_THRESHOLD
-from . import colormap
-from .camera import Camera, auto_frame
-from .context import create_context
+from streamsim.errors import SceneError, StreamsimError
+from streamsim.render import colormap
+from streamsim.render.camera import Camera, auto_frame
+from streamsim.render.context import create_context
+from streamsim.render.reference import DEAD_THRESHOLD
 
 SHADER_DIR = Path(__file__).parent / "shaders"
 TEX_WIDTH = 2048

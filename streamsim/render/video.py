@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SceneError
-from ..outputs import atomic_path
+from streamsim.errors import SceneError
+from streamsim.run.outputs import atomic_path
 
 FRAME_PATTERN = "frame_{:05d}.png"
 

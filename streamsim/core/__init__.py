@@ -1,0 +1,1 @@
+"""The engine every family shares: scene schema, state, passes, plan, Simulation, device, build."""

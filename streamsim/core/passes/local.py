@@ -1,0 +1,134 @@
+"""The per-particle passes: emit, integrate, collide, and their fusion, advance.
+
+They share one argument convention (kernels/particle_io.h): n, dt, P, [seed],
+then the src buffer of each attribute read, then the dst buffer of each
+attribute written, attributes in the order of ``ORDER``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyopencl as cl
+
+from streamsim.core.build import build_pass, default_lanes, default_local_size, lane_defines
+from streamsim.core.passes.base import Pass, StepUniforms, global_size, set_kernel_args
+from streamsim.core.passes.local_reference import LocalReference
+
+ORDER = ("position", "velocity", "carry", "age", "lifetime", "births")
+
+
+def ordered(names) -> tuple[str, ...]:
+    names = set(names)
+    return tuple(n for n in ORDER if n in names)
+
+
+@dataclass
+class LocalPass(Pass):
+    """A per-particle pass over the P parameter array (params.py)."""
+    params: np.ndarray | None = field(default=None, repr=False)
+    seed: int = 0
+    uses_seed: bool = False
+    integrator: object = None
+    lanes: int | None = None        # particles per work-item (kernels/lanes.h); None: the device's
+    _p_buffer: cl.Buffer | None = field(default=None, repr=False)
+    _tail_kernel: cl.Kernel | None = field(default=None, repr=False)
+    _context: cl.Context | None = field(default=None, repr=False)
+
+    def build(self, context, precision):
+        self.precision = precision
+        self.real = np.float32 if precision == "float32" else np.float64
+        if self.lanes is None:
+            self.lanes = default_lanes(context.devices[0], precision)
+        self.kernel = build_pass(context, self.name, {**self.defines, **lane_defines(self.lanes)},
+                                 precision)
+        self._context = context      # the one-particle build for a tail is made when first needed
+        self._tail_kernel = self.kernel if self.lanes == 1 else None
+        host = self.params.astype(self.real)
+        self._p_buffer = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                                   hostbuf=host)
+
+    def tail_kernel(self) -> cl.Kernel:
+        """The LANES = 1 build of this pass, for the last n % lanes particles."""
+        if self._tail_kernel is None:
+            self._tail_kernel = build_pass(self._context, self.name,
+                                           {**self.defines, **lane_defines(1)}, self.precision)
+        return self._tail_kernel
+
+    def build_reference(self, precision):
+        super().build_reference(precision)
+        self._ref = LocalReference(self.defines, self.params, self.integrator, self.real)
+
+    def reference(self, arrays, scratch, uniforms):
+        ref, real = self._ref, self.real
+        x, v = arrays["position"], arrays["velocity"]
+        c = arrays.get("carry", np.zeros_like(x))
+        age, life, births = arrays.get("age"), arrays.get("lifetime"), arrays.get("births")
+        emitting = "HAS_EMITTER" in self.defines
+        if self.name in ("advance", "emit") and emitting:
+            x, v, c, age, life, births = ref.emit(x, v, c, age, life, births, self.seed)
+        if self.name in ("advance", "integrate"):
+            x1, v1, c1 = ref.integrate(x, v, c, uniforms.dt)
+            if emitting:
+                alive = ((births > 0) & (age < life))[:, None]
+                x1, v1, c1 = (np.where(alive, new, old) for new, old in ((x1, x), (v1, v), (c1, c)))
+                age = age + real(uniforms.dt)
+            x, v, c = x1, v1, c1
+        if self.name in ("advance", "collide"):
+            x, v = ref.collide(x, v)
+        out = {"position": x, "velocity": v, "carry": c, "age": age, "lifetime": life,
+               "births": births}
+        return {name: out[name] for name in self.writes}
+
+    def arguments(self, state, uniforms: StepUniforms) -> list:
+        args = [np.uint32(state.n), self.real(uniforms.dt), self._p_buffer]
+        if self.uses_seed:
+            args += [np.uint32(self.seed & 0xFFFFFFFF), np.uint32((self.seed >> 32) & 0xFFFFFFFF)]
+        args += [state.src(name) for name in self.reads]
+        args += [state.dst(name) for name in self.writes]
+        return args
+
+    def enqueue(self, queue, state, uniforms: StepUniforms, local_size: int | None = None):
+        """n // lanes work-items of ``lanes`` particles, then the n % lanes left over, one
+        per work-item at a global offset (both read n and return past it)."""
+        args = self.arguments(state, uniforms)
+        blocks, tail = divmod(state.n, self.lanes)
+        if local_size is None:
+            local_size = default_local_size(queue.device, max(blocks, tail))
+        local = None if local_size is None else (local_size,)
+        event = None
+        if blocks:
+            set_kernel_args(self.kernel, args)
+            event = cl.enqueue_nd_range_kernel(queue, self.kernel, global_size(blocks, local_size),
+                                               local)
+        if tail:
+            kernel = self.tail_kernel()
+            set_kernel_args(kernel, args)
+            event = cl.enqueue_nd_range_kernel(queue, kernel, global_size(tail, local_size),
+                                               local, global_work_offset=(blocks * self.lanes,))
+        return event
+
+    def describe(self) -> dict:
+        return {**super().describe(), "lanes": self.lanes}
+
+
+def make_local_passes(attributes, defines: dict, params: np.ndarray, seed: int, fuse: bool,
+                      has_emitter: bool, has_boundaries: bool, integrator) -> list[LocalPass]:
+    """The per-particle pipeline for these attributes: one fused pass or up to three."""
+    attrs = ordered(attributes)
+    dynamic = ordered(a for a in attrs if a not in ("age", "lifetime", "births"))
+    life = ordered(a for a in attrs if a in ("age", "lifetime", "births"))
+    common = dict(params=params, seed=seed, integrator=integrator)
+    if fuse:
+        return [LocalPass("advance", reads=attrs, writes=attrs, defines=dict(defines),
+                          uses_seed=has_emitter, **common)]
+    passes = []
+    if has_emitter:
+        passes.append(LocalPass("emit", reads=attrs, writes=attrs, defines=dict(defines),
+                                uses_seed=True, **common))
+    passes.append(LocalPass("integrate", reads=attrs, writes=dynamic + ordered(
+        a for a in life if a == "age"), defines=dict(defines), **common))
+    if has_boundaries:
+        passes.append(LocalPass("collide", reads=("position", "velocity"),
+                                writes=("position", "velocity"), defines=dict(defines), **common))
+    return passes

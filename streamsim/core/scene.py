@@ -1,0 +1,385 @@
+"""Scene files: TOML in, one frozen ``Scene`` out.
+
+Every key, its unit, default and range is declared here once (``meta``);
+docs/SCENES.md is generated from these declarations (``streamsim scene-docs``).
+Scene files are data only: nothing in them is evaluated.
+"""
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from streamsim.core.schema import (
+    between,
+    ge,
+    gt,
+    join,
+    meta,
+    nonneg_pair,
+    nonzero_vector,
+    ordered_pair,
+    parse,
+    positive_pair,
+)
+from streamsim.errors import SceneError
+
+Vec3 = tuple[float, float, float]
+
+
+# --- forces --------------------------------------------------------------------
+@dataclass(frozen=True, kw_only=True)
+class Gravity:
+    """Uniform gravity: a = g."""
+    type: str = meta("gravity", doc="force type")
+    g: Vec3 = meta((0.0, -9.81, 0.0), doc="acceleration vector", unit="m/s^2")
+
+
+@dataclass(frozen=True, kw_only=True)
+class LinearDrag:
+    """Linear (Stokes) drag: a = -k v."""
+    type: str = meta("linear_drag", doc="force type")
+    k: float = meta(doc="drag rate", unit="1/s", check=ge(0.0))
+
+
+@dataclass(frozen=True, kw_only=True)
+class QuadraticDrag:
+    """Quadratic (Newton) drag: a = -k |v| v."""
+    type: str = meta("quadratic_drag", doc="force type")
+    k: float = meta(doc="drag coefficient per unit mass", unit="1/m", check=ge(0.0))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Attractor:
+    """Softened point attractor: a = GM (c - x) / (|c - x|^2 + eps^2)^(3/2)."""
+    type: str = meta("attractor", doc="force type")
+    position: Vec3 = meta(doc="attractor centre c", unit="m")
+    strength: float = meta(doc="GM of the attractor (negative repels)", unit="m^3/s^2")
+    softening: float = meta(0.1, doc="softening length eps", unit="m", check=ge(0.0))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Vortex:
+    """Swirl field about an axis: a = s * (axis x r) / (|r_perp|^2 + core^2), r = x - centre.
+
+    Position-dependent only (a conservative-like kick), so splitting
+    integrators keep their order.
+    """
+    type: str = meta("vortex", doc="force type")
+    center: Vec3 = meta((0.0, 0.0, 0.0), doc="a point on the vortex axis", unit="m")
+    axis: Vec3 = meta((0.0, 1.0, 0.0), doc="axis direction (normalised on load)", check=nonzero_vector)
+    strength: float = meta(doc="swirl strength s", unit="m^2/s^2")
+    core: float = meta(0.5, doc="core radius (regularises the axis)", unit="m", check=gt(0.0))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Spring:
+    """Linear spring to a fixed anchor (a harmonic oscillator): a = -k (x - anchor).
+
+    Angular frequency w = sqrt(k); the pre-run dt check compares w dt with the
+    integrator's stability limit (streamsim/core/stability.py). Several springs add
+    up to one: k = sum k_i, anchor = sum k_i anchor_i / k.
+    """
+    type: str = meta("spring", doc="force type")
+    anchor: Vec3 = meta((0.0, 0.0, 0.0), doc="anchor point", unit="m")
+    k: float = meta(doc="stiffness per unit mass (w^2)", unit="1/s^2", check=ge(0.0))
+
+
+FORCE_TYPES = {c.__dataclass_fields__["type"].default: c
+               for c in (Gravity, LinearDrag, QuadraticDrag, Attractor, Vortex, Spring)}
+
+
+# --- boundaries ----------------------------------------------------------------
+@dataclass(frozen=True, kw_only=True)
+class Plane:
+    """Half-space boundary: particles are kept on the side the normal points to."""
+    type: str = meta("plane", doc="boundary type")
+    point: Vec3 = meta((0.0, 0.0, 0.0), doc="a point on the plane", unit="m")
+    normal: Vec3 = meta((0.0, 1.0, 0.0), doc="normal, towards the allowed side (normalised on load)",
+                        check=nonzero_vector)
+    restitution: float = meta(0.5, doc="normal velocity kept after a bounce", check=between(0.0, 1.0))
+    friction: float = meta(0.0, doc="fraction of tangential velocity lost per bounce",
+                           check=between(0.0, 1.0))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Sphere:
+    """Sphere obstacle (particles kept outside) or container (inside = true)."""
+    type: str = meta("sphere", doc="boundary type")
+    center: Vec3 = meta(doc="centre", unit="m")
+    radius: float = meta(doc="radius", unit="m", check=gt(0.0))
+    inside: bool = meta(False, doc="true: particles are kept inside (a container)")
+    restitution: float = meta(0.5, doc="normal velocity kept after a bounce", check=between(0.0, 1.0))
+    friction: float = meta(0.0, doc="fraction of tangential velocity lost per bounce",
+                           check=between(0.0, 1.0))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Box:
+    """Axis-aligned box that keeps particles inside (compiled as six planes)."""
+    type: str = meta("box", doc="boundary type")
+    min: Vec3 = meta(doc="lower corner", unit="m")
+    max: Vec3 = meta(doc="upper corner", unit="m")
+    restitution: float = meta(0.5, doc="normal velocity kept after a bounce", check=between(0.0, 1.0))
+    friction: float = meta(0.0, doc="fraction of tangential velocity lost per bounce",
+                           check=between(0.0, 1.0))
+
+    def __post_init__(self):
+        for k in range(3):
+            if not self.min[k] < self.max[k]:
+                raise ValueError(f"max: must exceed min on every axis, got min={list(self.min)} "
+                                 f"max={list(self.max)}")
+
+
+BOUNDARY_TYPES = {c.__dataclass_fields__["type"].default: c for c in (Plane, Sphere, Box)}
+
+
+# --- emitter -------------------------------------------------------------------
+EMITTER_SHAPES = ("point", "disc", "box", "sphere")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Emitter:
+    """Particles live for a random lifetime, then are reborn at the same index.
+
+    A birth draws from a counter-based generator keyed on (seed, particle id,
+    birth count), so results never depend on launch order.
+    """
+    shape: str = meta("point", doc="where particles are born", allowed=EMITTER_SHAPES)
+    center: Vec3 = meta((0.0, 0.0, 0.0), doc="centre of the shape", unit="m")
+    normal: Vec3 = meta((0.0, 1.0, 0.0), doc="disc normal (disc only)", check=nonzero_vector)
+    radius: float = meta(0.1, doc="disc or sphere-shell radius", unit="m", check=ge(0.0))
+    size: Vec3 = meta((0.1, 0.1, 0.1), doc="box edge lengths (box only)", unit="m")
+    direction: Vec3 = meta((0.0, 1.0, 0.0), doc="velocity cone axis", check=nonzero_vector)
+    cone_angle: float = meta(10.0, doc="velocity cone half-angle", unit="deg", check=between(0.0, 180.0))
+    speed: tuple[float, float] = meta((1.0, 1.0), doc="speed range [min, max]", unit="m/s",
+                                      check=nonneg_pair)
+    lifetime: tuple[float, float] = meta((1.0, 1.0), doc="lifetime range [min, max]", unit="s",
+                                         check=positive_pair)
+    rate: float = meta(0.0, doc="births per second at start-up; 0 = count / mean lifetime "
+                       "(steady state)", unit="1/s", check=ge(0.0))
+
+    def __post_init__(self):
+        if any(s < 0 for s in self.size):
+            raise ValueError(f"size: must be >= 0 on every axis, got {list(self.size)}")
+
+
+# --- particles, time, output ----------------------------------------------------
+LAYOUTS = ("emitter", "lattice", "random_box", "random_sphere", "disc", "file")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Particles:
+    """How many particles and where they start."""
+    count: int = meta(0, doc="number of particles (taken from the file for layout = file)",
+                      check=ge(0))
+    layout: str = meta("", doc="initial positions; default: emitter if there is one, else random_box",
+                       allowed=("",) + LAYOUTS)
+    min: Vec3 = meta((-1.0, -1.0, -1.0), doc="lower corner (lattice, random_box)", unit="m")
+    max: Vec3 = meta((1.0, 1.0, 1.0), doc="upper corner (lattice, random_box)", unit="m")
+    center: Vec3 = meta((0.0, 0.0, 0.0), doc="centre (random_sphere, disc)", unit="m")
+    radius: float = meta(1.0, doc="radius (random_sphere, disc)", unit="m", check=gt(0.0))
+    normal: Vec3 = meta((0.0, 1.0, 0.0), doc="disc normal", check=nonzero_vector)
+    velocity: Vec3 = meta((0.0, 0.0, 0.0), doc="initial velocity of every particle", unit="m/s")
+    velocity_spread: float = meta(0.0, doc="uniform random velocity in [-s, s] per component",
+                                  unit="m/s", check=ge(0.0))
+    mass: float = meta(1.0, doc="mass of every particle (file layout may give masses)", unit="kg",
+                       check=gt(0.0))
+    file: str = meta("", doc=".npz with position (N,3), velocity (N,3), optional mass (N,); "
+                     "relative to the scene file")
+
+    def __post_init__(self):
+        if self.layout in ("lattice", "random_box"):
+            if any(self.min[k] > self.max[k] for k in range(3)):
+                raise ValueError(f"max: must be >= min on every axis, got min={list(self.min)} "
+                                 f"max={list(self.max)}")
+        if self.layout == "file" and not self.file:
+            raise ValueError("file: is required when layout = \"file\"")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Time:
+    dt: float = meta(doc="time step", unit="s", check=gt(0.0))
+    steps: int = meta(100, doc="steps to run (the CLI's --steps overrides)", check=ge(0))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Output:
+    every: int = meta(100, doc="snapshot and finite-check cadence, in steps", check=ge(1))
+    diagnostics_every: int = meta(0, doc="diagnostics cadence in steps (0 = same as every)",
+                                  check=ge(0))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Render:
+    """Optional rendering; the render pass reads these."""
+    every: int = meta(10, doc="render a frame every k steps", check=ge(1))
+    width: int = meta(512, doc="image width", unit="px", check=between(16, 8192))
+    height: int = meta(512, doc="image height", unit="px", check=between(16, 8192))
+    radius: float = meta(0.02, doc="particle radius drawn", unit="m", check=gt(0.0))
+    colour_by: str = meta("speed", doc="colour attribute", allowed=("speed", "age", "none"))
+    colour_range: tuple[float, float] = meta((0.0, 0.0), doc="value range mapped onto the colour "
+                                             "map; [0, 0] = automatic from the first frame",
+                                             check=ordered_pair)
+    eye: Vec3 = meta((0.0, 0.0, 0.0), doc="camera position; all zeros = automatic framing", unit="m")
+    target: Vec3 = meta((0.0, 0.0, 0.0), doc="camera look-at point", unit="m")
+    up: Vec3 = meta((0.0, 1.0, 0.0), doc="camera up vector", check=nonzero_vector)
+    fov: float = meta(45.0, doc="vertical field of view", unit="deg", check=between(1.0, 170.0))
+    light: Vec3 = meta((0.4, 1.0, 0.6), doc="direction towards the light (world)", check=nonzero_vector)
+    fps: int = meta(30, doc="video frame rate", check=between(1, 240))
+
+
+@dataclass(frozen=True, kw_only=True)
+class NBody:
+    """Direct-summation self-gravity between all particles."""
+    G: float = meta(1.0, doc="gravitational constant", unit="m^3/(kg s^2)", check=gt(0.0))
+    softening: float = meta(0.01, doc="Plummer softening length eps", unit="m", check=ge(0.0))
+    compensated: bool = meta(False, doc="Kahan-compensated accumulation of the force sum")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scene:
+    description: str
+    seed: int
+    precision: str
+    integrator: str
+    fuse: bool
+    compensated: bool
+    particles: Particles
+    time: Time | None          # None for SPH, which chooses its own time step
+    forces: tuple
+    boundaries: tuple
+    emitter: Emitter | None
+    output: Output
+    render: Render | None
+    nbody: NBody | None
+    generator: dict | None     # setup recipe for the N-body scenes (kepler, plummer, galaxies)
+    sph: dict | None           # handed whole to streamsim.families.sph
+    kinematic: dict | None     # handed whole to streamsim.families.kinematic.passes (morph, wave)
+    path: str = ""
+
+    @property
+    def name(self) -> str:
+        return Path(self.path).stem if self.path else "scene"
+
+    def replace(self, **changes) -> Scene:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Top:
+    """Top-level keys."""
+    description: str = meta(doc="one line shown by `streamsim list`")
+    seed: int = meta(0, doc="seed of every random draw (initial state, emitter)", check=ge(0))
+    precision: str = meta("float32", doc="arithmetic precision (the CLI's --precision overrides)",
+                          allowed=("float32", "float64"))
+    integrator: str = meta("symplectic_euler", doc="time integrator (see docs/ARCHITECTURE.md)")
+    fuse: bool = meta(True, doc="fuse per-particle passes into one kernel per step")
+    compensated: bool = meta(False, doc="Kahan-compensated summation of position updates "
+                             "(keeps the rounding error of x += dt*v out of long runs)")
+
+
+SECTIONS = {"particles": Particles, "time": Time, "output": Output, "emitter": Emitter,
+            "render": Render, "nbody": NBody}
+RAW_SECTIONS = ("sph", "kinematic", "generator")
+LISTS = {"forces": FORCE_TYPES, "boundaries": BOUNDARY_TYPES}
+
+
+def _parse_list(items, types, where):
+    if not isinstance(items, list):
+        raise SceneError(f"{where}: must be an array of tables ([[{where}]]), got {items!r}")
+    out = []
+    for i, item in enumerate(items):
+        sub = f"{where}[{i}]"
+        if not isinstance(item, dict):
+            raise SceneError(f"{sub}: must be a table, got {item!r}")
+        kind = item.get("type")
+        if kind not in types:
+            raise SceneError(f"{sub}.type: must be one of {', '.join(types)}; got {kind!r}")
+        out.append(parse(types[kind], item, sub))
+    return tuple(out)
+
+
+def scene_from_dict(data: dict, path: str = "<scene>") -> Scene:
+    """Validate a plain dict (as from TOML) into a Scene; errors name ``path`` and the key."""
+    from streamsim.core.integrators import INTEGRATORS
+    try:
+        top_keys = {k: v for k, v in data.items()
+                    if k not in SECTIONS and k not in LISTS and k not in RAW_SECTIONS}
+        top = parse(_Top, top_keys, "")
+        if top.integrator not in INTEGRATORS:
+            raise SceneError(f"integrator: must be one of {', '.join(INTEGRATORS)}; "
+                             f"got {top.integrator!r}")
+        sections = {}
+        for key, cls in SECTIONS.items():
+            if key in data:
+                sections[key] = parse(cls, data[key], key)
+            elif key in ("particles", "output"):
+                sections[key] = parse(cls, {}, key)
+            elif key == "time" and data.get("sph") is None:
+                raise SceneError("time.dt: is required")   # SPH chooses its own dt
+            else:
+                sections[key] = None
+        lists = {key: _parse_list(data.get(key, []), types, key) for key, types in LISTS.items()}
+        raw = {}
+        for key in RAW_SECTIONS:
+            value = data.get(key)
+            if value is not None and not isinstance(value, dict):
+                raise SceneError(f"{key}: must be a table, got {value!r}")
+            raw[key] = value
+        if raw["sph"] is not None:                 # validated at load, like every other table
+            from streamsim.families.sph.config import SPHConfig
+            try:
+                SPHConfig.from_table(raw["sph"], "")
+            except SceneError as exc:
+                raise SceneError(str(exc).removeprefix(": ")) from None
+        particles = sections["particles"]
+        if not particles.layout:
+            layout = "emitter" if sections["emitter"] else ("file" if particles.file else "random_box")
+            particles = dataclasses.replace(particles, layout=layout)
+        if particles.layout == "emitter" and sections["emitter"] is None:
+            raise SceneError("particles.layout: \"emitter\" needs an [emitter] table")
+        if particles.layout != "file" and particles.count == 0 and raw["generator"] is None \
+                and raw["sph"] is None and raw["kinematic"] is None:
+            raise SceneError("particles.count: must be >= 1")
+        return Scene(path=str(path), particles=particles, forces=lists["forces"],
+                     boundaries=lists["boundaries"], time=sections["time"],
+                     output=sections["output"], emitter=sections["emitter"],
+                     render=sections["render"], nbody=sections["nbody"], sph=raw["sph"],
+                     kinematic=raw["kinematic"], generator=raw["generator"],
+                     **{f.name: getattr(top, f.name) for f in dataclasses.fields(_Top)})
+    except SceneError as exc:
+        raise SceneError(f"{path}: {exc}") from None
+
+
+def load_scene(path) -> Scene:
+    """Read and validate a scene file; every error is one line naming the file and key."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise SceneError(f"{path}: no such scene file") from None
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: TOML syntax error: {exc}") from None
+    return scene_from_dict(data, str(path))
+
+
+def resolve_scene(name_or_path) -> Path:
+    """A path, or the name of a bundled scene (``fountain`` -> scenes/fountain.toml)."""
+    from streamsim.resources import SCENE_DIR
+    p = Path(name_or_path)
+    if p.is_file() or p.suffix == ".toml":
+        return p
+    candidate = SCENE_DIR / f"{name_or_path}.toml"
+    return candidate if candidate.exists() else p
+
+
+__all__ = ["Scene", "load_scene", "scene_from_dict", "resolve_scene", "join"]

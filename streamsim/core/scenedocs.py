@@ -1,0 +1,48 @@
+"""docs/SCENES.md, generated from the scene schema (scene.py) so it cannot drift."""
+from __future__ import annotations
+
+from streamsim.core.integrators import INTEGRATORS
+from streamsim.core.scene import BOUNDARY_TYPES, FORCE_TYPES, SECTIONS, _Top
+from streamsim.core.schema import describe
+
+INTRO = """# Scene files
+
+A scene is a TOML file (data only: nothing in it is evaluated). Every key is
+listed below with its unit, default and allowed range. Unknown keys, wrong
+types and out-of-range values are errors that name the file and the key path,
+for example `scenes/x.toml: forces[1].k: must be >= 0.0, got -1.0`, and make
+`streamsim run` exit with code 2.
+
+This file is generated: `streamsim scene-docs --out docs/SCENES.md`.
+Tables handed whole to a physics family (`[sph]`, `[kinematic]`, `[generator]`)
+are documented in docs/SPH.md, docs/RENDERING.md and docs/NBODY.md.
+"""
+
+
+def _table(rows) -> str:
+    out = ["| key | type | unit | default | range | meaning |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        default = r["default"]
+        if isinstance(default, tuple):
+            default = list(default)
+        out.append(f"| `{r['key']}` | {r['type']} | {r['unit']} | `{default}` | {r['range']} | "
+                   f"{r['doc']} |")
+    return "\n".join(out)
+
+
+def scene_docs() -> str:
+    parts = [INTRO, "## Top-level keys", _table(describe(_Top)),
+             "Integrators: " + ", ".join(
+                 f"`{k}` (order {v.order}{', symplectic' if v.symplectic else ''})"
+                 for k, v in INTEGRATORS.items()) + "."]
+    for name, cls in SECTIONS.items():
+        parts += [f"## [{name}]", (cls.__doc__ or "").strip(), _table(describe(cls))]
+    for title, types in (("forces", FORCE_TYPES), ("boundaries", BOUNDARY_TYPES)):
+        parts.append(f"## [[{title}]]\nAn array of tables; `type` selects the kind.")
+        for key, cls in types.items():
+            parts += [f"### type = \"{key}\"", (cls.__doc__ or "").strip(),
+                      _table([r for r in describe(cls) if r["key"] != "type"])]
+    parts.append("## Testing aid\n`streamsim run SCENE --inject-nan STEP[:INDEX]` overwrites one "
+                 "particle's position with NaN after STEP, to check that a run stops with exit "
+                 "code 3 at the next check and keeps its last good snapshot.")
+    return "\n\n".join(parts) + "\n"

@@ -1,0 +1,1 @@
+"""The nbody family."""

@@ -1,0 +1,152 @@
+"""The SPH passes: one kernel each, with declared reads and writes (passes/base.py).
+
+Per step (SPHSimulation.step), after the neighbour grid has sorted the state:
+
+  sph_density    (every shepard_every steps) Shepard density re-initialisation, gather
+  sph_pack       structure-of-arrays copy + p/rho^2, stream -> scratch
+  sph_forces     continuity + pressure + viscosity + gravity, gather -> scratch
+  sph_timestep   min of the per-particle dt limits, twice (n -> partials -> 1)
+  sph_integrate  Verlet (every verlet_euler_every steps: Euler), stream
+
+Each needs the parameter table (a constant buffer) and, for gathers, the grid.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from streamsim.core.passes.base import Pass, StepUniforms
+
+u32 = np.uint32
+
+
+@dataclass
+class SPHPass(Pass):
+    """Common fields: the parameter table buffer, fluid count and (gathers) the grid."""
+    table: object = field(default=None, repr=False)
+    n_fluid: int = 0
+    grid: object = field(default=None, repr=False)
+
+    def grid_args(self) -> list:
+        return self.grid.arguments()
+
+
+@dataclass
+class SPHDensity(SPHPass):
+    """Kernel-summation density (plain, or Shepard-normalised with SHEPARD)."""
+    name: str = "sph_density"
+    reads: tuple = ("position", "density", "id")
+    writes: tuple = ("density",)
+    gather: bool = True
+
+    def arguments(self, state, uniforms: StepUniforms) -> list:
+        return ([u32(state.n), u32(self.n_fluid), self.table] + self.grid_args()
+                + [state.src("position"), state.src("density"), state.src("id"),
+                   state.dst("density")])
+
+
+LANES = 8  # neighbours per vector in sph_forces.cl
+
+
+def soa_layout(n: int, dim: int) -> tuple[int, int]:
+    """(stride, fields) of the packed copy written by sph_pack.cl."""
+    return n + (-n) % LANES + LANES, 2 * dim + 2
+
+
+@dataclass
+class SPHPack(SPHPass):
+    """Structure-of-arrays copy of position, velocity, density and p/rho^2, and the ids,
+    in sorted order: reads the state through ``perm`` (sorted slot -> state index)."""
+    name: str = "sph_pack"
+    reads: tuple = ("position", "velocity", "density", "id")
+    writes_scratch: tuple = ("sph_soa", "sorted_id")
+    dim: int = 2
+    perm: object = field(default=None, repr=False)
+
+    def work_items(self, state) -> int:
+        return soa_layout(state.n, self.dim)[0]
+
+    def arguments(self, state, uniforms: StepUniforms) -> list:
+        stride, nf = soa_layout(state.n, self.dim)
+        real = np.dtype(self.real).itemsize
+        return [u32(state.n), u32(stride), self.table, self.perm, state.src("position"),
+                state.src("velocity"), state.src("density"), state.src("id"),
+                state.scratch_buffer("sph_soa", real * stride * nf),
+                state.scratch_buffer("sorted_id", 4 * state.n)]
+
+
+@dataclass
+class SPHForces(SPHPass):
+    """Rates at time n: acceleration, drho/dt, and each particle's dt limit."""
+    name: str = "sph_forces"
+    reads: tuple = ()
+    reads_scratch: tuple = ("sph_soa", "sorted_id")
+    writes_scratch: tuple = ("accel", "drho", "dt_limit")
+    gather: bool = True
+    dim: int = 2
+
+    def arguments(self, state, uniforms: StepUniforms) -> list:
+        real = np.dtype(self.real).itemsize
+        n = state.n
+        stride, nf = soa_layout(n, self.dim)
+        return ([u32(n), u32(self.n_fluid), self.table] + self.grid_args()
+                + [u32(stride), state.scratch_buffer("sph_soa", real * stride * nf),
+                   state.scratch_buffer("sorted_id", 4 * n),
+                   state.scratch_buffer("accel", 3 * real * n),
+                   state.scratch_buffer("drho", real * n),
+                   state.scratch_buffer("dt_limit", real * n)])
+
+
+@dataclass
+class SPHTimestep(SPHPass):
+    """min(limits[lo:hi], cap) per chunk; ``stage`` 0: dt_limit -> dt_partial, 1: -> dt."""
+    name: str = "sph_timestep"
+    reads_scratch: tuple = ("dt_limit",)
+    writes_scratch: tuple = ("dt_partial",)
+    cap: float = np.inf
+    chunk: int = 4096
+    stage: int = 0
+
+    def partials(self, n: int) -> int:
+        return max(1, -(-n // self.chunk))
+
+    def work_items(self, state) -> int:
+        return self.partials(state.n) if self.stage == 0 else 1
+
+    def arguments(self, state, uniforms: StepUniforms) -> list:
+        real = np.dtype(self.real).itemsize
+        m = self.partials(state.n)
+        partial = state.scratch_buffer("dt_partial", real * m)
+        if self.stage == 0:
+            return [u32(state.n), u32(self.chunk), self.real(self.cap),
+                    state.scratch_buffer("dt_limit", real * state.n), partial]
+        return [u32(m), u32(m), self.real(self.cap), partial, state.scratch_buffer("dt", real)]
+
+
+@dataclass
+class SPHIntegrate(SPHPass):
+    """Verlet (or, with ``euler``, forward Euler) step with dt from scratch ``dt``.
+
+    Reads the state through ``perm`` and the history (velocity_prev, density_prev)
+    through ``grid.permutation``, and writes every attribute in sorted order
+    (kernels/sph_integrate.cl)."""
+    name: str = "sph_integrate"
+    reads: tuple = ("position", "velocity", "density", "id", "velocity_prev", "density_prev")
+    writes: tuple = ("position", "velocity", "density", "id", "velocity_prev", "density_prev")
+    reads_scratch: tuple = ("dt", "accel", "drho")
+    dt_prev: float = 0.0
+    euler: bool = True
+    perm: object = field(default=None, repr=False)
+
+    def arguments(self, state, uniforms: StepUniforms) -> list:
+        real = np.dtype(self.real).itemsize
+        n = state.n
+        src = [state.src(a) for a in self.reads]
+        src.insert(self.reads.index("velocity_prev"), self.grid.permutation)
+        return ([u32(n), u32(self.n_fluid), self.table, state.scratch_buffer("dt", real),
+                 self.real(self.dt_prev), u32(1 if self.euler else 0), self.perm]
+                + src
+                + [state.scratch_buffer("accel", 3 * real * n),
+                   state.scratch_buffer("drho", real * n)]
+                + [state.dst(a) for a in self.writes])

@@ -1,0 +1,96 @@
+"""Initial particles of the SPH scenes: a fluid lattice and dynamic boundary particles.
+
+The tank interior is the box [0, L] x [0, H_wall] (x [0, D] in 3D), snapped to
+whole multiples of dx. Fluid particles sit at lattice cell centres ((i + 1/2) dx),
+so the first layer is dx/2 from a wall; boundary particles continue the same
+lattice ``boundary_layers`` deep behind the floor and the side (and, in 3D, front
+and back) walls, up to the wall height; the top is open. All particles have the
+same mass rho0 dx^d.
+
+Initial density is hydrostatic, rho = rho0 (1 + rho0 |g| (H - y) / B)^(1/gamma)
+from the Tait EOS, for the fluid and for the wall particles under and beside the
+fluid column (x < fluid width), and rho0 elsewhere, so the column starts in
+equilibrium instead of first falling into the walls.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from streamsim.families.sph.config import SPHConfig, SPHParameters
+
+
+@dataclass
+class SceneParticles:
+    position: np.ndarray     # (n, 3) float64, fluid first
+    density: np.ndarray      # (n,) float64
+    n_fluid: int
+    tank_lo: np.ndarray      # inner tank box (3,), walls are outside it
+    tank_hi: np.ndarray
+    counts: tuple[int, ...]  # fluid lattice size per axis
+
+    @property
+    def n(self) -> int:
+        return len(self.density)
+
+
+def _cells(length: float, dx: float) -> int:
+    return max(1, int(round(length / dx)))
+
+
+def build_particles(config: SPHConfig, params: SPHParameters | None = None) -> SceneParticles:
+    """The fluid block and the walls of ``config`` (kind dambreak or tank)."""
+    c = config
+    p = params or SPHParameters.from_config(c)
+    d, dx, layers = c.dim, c.dx, c.boundary_layers
+    tank = [_cells(c.tank_size[k], dx) for k in range(d)]
+    if c.kind == "tank":   # the fluid fills the tank's length (and depth)
+        fluid = [tank[0], _cells(c.fluid_size[1], dx)] + ([tank[2]] if d == 3 else [])
+    else:
+        fluid = [min(_cells(c.fluid_size[k], dx), tank[k]) for k in range(d)]
+    height = fluid[1] * dx
+    g = math.sqrt(sum(v * v for v in c.gravity))
+
+    axes = [(np.arange(m) + 0.5) * dx for m in fluid]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, d)
+    # Order by (z, y, x) so the initial state is already nearly cell-sorted.
+    grid = grid[np.lexsort(tuple(grid[:, k] for k in range(d)))]
+
+    rng = [np.arange(-layers, m + layers) for m in tank]
+    rng[1] = np.arange(-layers, tank[1])       # open top
+    idx = np.stack(np.meshgrid(*rng, indexing="ij"), axis=-1).reshape(-1, d)
+    inside = np.all((idx >= 0) & (idx < np.array(tank)), axis=1)
+    wall = (idx[~inside] + 0.5) * dx
+    wall = wall[np.lexsort(tuple(wall[:, k] for k in range(d)))]
+
+    pos = np.zeros((len(grid) + len(wall), 3))
+    pos[: len(grid), :d] = grid
+    pos[len(grid):, :d] = wall
+
+    depth = np.zeros(len(pos))
+    depth[: len(grid)] = height - grid[:, 1]
+    # Wall particles under or beside the fluid (within the walls' thickness of a
+    # side the fluid touches) carry the hydrostatic pressure of the fluid column.
+    beside = np.ones(len(wall), dtype=bool)
+    for k in [0] + ([2] if d == 3 else []):
+        reach = fluid[k] * dx + (layers * dx if fluid[k] == tank[k] else 0.0)
+        beside &= wall[:, k] < reach
+    depth[len(grid):] = np.where(beside, np.maximum(height - wall[:, 1], 0.0), 0.0)
+    rho = p.density_for_pressure(p.rho0 * g * depth)
+    return SceneParticles(position=pos, density=rho, n_fluid=len(grid),
+                          tank_lo=np.zeros(3),
+                          tank_hi=np.array([t * dx for t in tank] + [0.0] * (3 - d)),
+                          counts=tuple(fluid))
+
+
+def grid_box(config: SPHConfig, scene: SceneParticles) -> tuple[np.ndarray, np.ndarray]:
+    """The neighbour grid's box: the tank with its walls, plus headroom above."""
+    pad = config.boundary_layers * config.dx
+    lo = scene.tank_lo - pad
+    hi = scene.tank_hi + pad
+    hi[1] = scene.tank_hi[1] * (1.0 + config.grid_headroom)
+    if config.dim == 2:
+        lo[2] = hi[2] = 0.0
+    return lo, hi

@@ -1,1 +1,0 @@
-"""numpy reference implementations, one module per family of passes."""

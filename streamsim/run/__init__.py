@@ -1,0 +1,1 @@
+"""Batch runs: the runner behind `streamsim run`, its output files and progress."""
