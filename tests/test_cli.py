@@ -3,6 +3,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -153,6 +154,5 @@ def test_bad_option_values_are_exit_2(tmp_path, capsys):
 
 def test_scene_docs_are_current():
     from streamsim.core.scenedocs import scene_docs
-    from streamsim.resources import ROOT
-    assert (ROOT / "docs" / "SCENES.md").read_text() == scene_docs(), \
+    assert (Path(__file__).parents[1] / "docs" / "SCENES.md").read_text() == scene_docs(), \
         "regenerate with: streamsim scene-docs --out docs/SCENES.md"

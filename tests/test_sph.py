@@ -27,7 +27,7 @@ from streamsim.families.sph import SPHConfig, SPHSimulation, write_surge_front
 from streamsim.families.sph.config import SIGMA, TABLE, SPHParameters
 from streamsim.families.sph.reference import SPHReference
 from streamsim.families.sph.surge import MARTIN_MOYCE, dimensionless
-from streamsim.resources import KERNEL_DIR, SCENE_DIR
+from streamsim.resources import HEADER_FILES, SCENE_DIR
 
 A = 0.05715   # Martin & Moyce column width
 
@@ -58,7 +58,7 @@ def reference_of(sim):
 
 # --- the kernel and the parameter table ---------------------------------------------------
 def test_parameter_table_matches_sph_h():
-    text = (KERNEL_DIR / "sph.h").read_text()
+    text = HEADER_FILES["sph.h"].read_text()
     idx = {name.lower(): int(i) for name, i in re.findall(r"#define SPH_(\w+)\s+P\[(\d+)\]", text)}
     names = {"support2": "support2", "w0": "w0", "gradf": "gradf", "b": "B"}
     order = sorted(idx, key=idx.get)

@@ -1,7 +1,8 @@
 """Building OpenCL passes: one helper, one cache.
 
 ``build_pass(ctx, "integrate", {"N_PLANES": 1}, "float32")`` compiles
-``kernels/integrate.cl`` with ``-I kernels/`` and the defines, and returns the
+``kernels/particles/integrate.cl`` with every kernel folder on the include path
+(``-I kernels/core -I kernels/particles ...``) and the defines, and returns the
 kernel named like the file. Within a process, results are memoized on
 (context, pass, defines, precision). Across processes, pyopencl's binary
 cache (keyed on source, options, device and every included header) makes a
@@ -15,7 +16,7 @@ from collections.abc import Mapping
 import pyopencl as cl
 
 from streamsim.errors import StreamsimError
-from streamsim.resources import KERNEL_DIR
+from streamsim.resources import KERNEL_DIR, KERNEL_FOLDERS, kernel_source
 
 PRECISIONS = {"float32": "float", "float64": "double"}
 
@@ -93,8 +94,8 @@ def build_options(defines: Mapping[str, object] | None, precision: str) -> list[
         raise StreamsimError(f"precision must be float32 or float64, got {precision!r}")
     # Correctly rounded float32 division and sqrt on every device: results then depend
     # only on the operation order, which the numpy reference repeats.
-    opts = [f"-I{KERNEL_DIR}", f"-DREAL={PRECISIONS[precision]}",
-            "-cl-fp32-correctly-rounded-divide-sqrt"]
+    opts = [f"-I{folder}" for folder in KERNEL_FOLDERS]
+    opts += [f"-DREAL={PRECISIONS[precision]}", "-cl-fp32-correctly-rounded-divide-sqrt"]
     if precision == "float64":
         opts.append("-DREAL_IS_DOUBLE")
     for key, value in sorted((defines or {}).items()):
@@ -110,13 +111,13 @@ def build_program(ctx: cl.Context, name: str, defines: Mapping[str, object] | No
     key = (ctx.int_ptr, name, tuple(options))
     prg = _memo.get(key)
     if prg is None:
-        path = KERNEL_DIR / f"{name}.cl"
+        path = kernel_source(name)
         source = path.read_text()
         t0 = time.perf_counter()
         try:
             prg = cl.Program(ctx, source).build(options=options)
         except cl.RuntimeError as exc:  # a kernel bug, not a user error: keep the log
-            raise StreamsimError(f"kernels/{name}.cl failed to build with {options}: {exc}") from exc
+            raise StreamsimError(f"kernels/{path.relative_to(KERNEL_DIR)} failed to build with {options}: {exc}") from exc
         build_log.append((name, time.perf_counter() - t0))
         _memo[key] = prg
     return prg
@@ -124,5 +125,5 @@ def build_program(ctx: cl.Context, name: str, defines: Mapping[str, object] | No
 
 def build_pass(ctx: cl.Context, name: str, defines: Mapping[str, object] | None = None,
                precision: str = "float32") -> cl.Kernel:
-    """The kernel ``name`` from ``kernels/name.cl`` (kernel named like its file)."""
+    """The kernel ``name`` from ``kernels/<family>/name.cl`` (kernel named like its file)."""
     return cl.Kernel(build_program(ctx, name, defines, precision), name)

@@ -1,0 +1,1 @@
+"""OpenCL kernels, one folder per family; installed as the package data ``streamsim.kernels``."""

@@ -1,0 +1,1 @@
+"""Bundled scenes; installed as the package data ``streamsim.scenes``."""

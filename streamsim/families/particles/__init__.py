@@ -1,0 +1,1 @@
+"""The free-particle family: independent particles (emitters, local forces, boundaries)."""
