@@ -7,10 +7,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
-from streamsim.errors import StreamsimError
+from streamsim.errors import SceneError, StreamsimError
 
 
 def _log(msg: str) -> None:
@@ -62,49 +63,26 @@ def cmd_run(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from streamsim.core.build import format_define
-    from streamsim.core.scene import load_scene, resolve_scene
-    from streamsim.core.simulation import Simulation
+    """The plan of one step, from the scene alone: nothing is compiled, allocated or run."""
+    from streamsim.core.plan import build_plan
+    from streamsim.core.scene import load_scene
+    from streamsim.families.registry import family_of
     from streamsim.run.runner import RunOptions, apply_overrides
-    scene = apply_overrides(load_scene(resolve_scene(args.scene)),
-                            RunOptions(precision=args.precision))
-    if scene.sph is not None:
-        from streamsim.families.sph.job import describe_sph
-        plan = describe_sph(scene, args.device, args.precision)
-    else:
-        sim = Simulation(scene, backend=args.backend, precision=args.precision, device=args.device)
-        plan = sim.describe_plan()
+    scene = apply_overrides(load_scene(args.scene), RunOptions(precision=args.precision))
+    plan = build_plan(scene, scene.precision)
+    if args.backend not in plan.backends:
+        raise SceneError(f"{scene.path}: --backend {args.backend}: {plan.backend_note}")
+    description = plan.describe()
     if args.render:
-        plan["passes"].append({"pass": "render (ModernGL, headless EGL)", "every": (
+        refusal = family_of(scene).render_refusal(scene)
+        if refusal:
+            raise SceneError(f"{scene.path}: --render: {refusal}")
+        description["passes"].append({"pass": "render (ModernGL, headless EGL)", "every": (
             scene.render.every if scene.render else 10)})
     if args.json:
-        print(json.dumps(plan, indent=2, default=str))
-        return 0
-    print(f"{plan['scene']}: {plan['particles']} particles, {plan['precision']}, "
-          f"integrator {plan['integrator']}")
-    if plan.get("prologue"):
-        print(f"once after loading: {', '.join(plan['prologue'])}")
-    print("passes per step:")
-    for p in plan["passes"]:
-        if "reads" not in p:                   # the render pass: not a stream pass over state
-            print(f"  {p['pass']}: every {p['every']} steps")
-            continue
-        defines = " ".join(format_define(k, v) for k, v in p.get("defines", {}).items()
-                           if v is not False)
-        rw = (f"reads {','.join(p.get('reads', []) + p.get('reads_constant', []) + p.get('reads_scratch', [])) or '-'}"
-              f"; writes {','.join(p.get('writes', []) + p.get('writes_scratch', [])) or '-'}")
-        extra = f", {p['bytes_per_particle']} B/particle" if "bytes_per_particle" in p else ""
-        print(f"  {p['pass']}: {rw}{extra}")
-        if defines:
-            print(f"      {defines}")
-    print("buffers:")
-    for b in plan["buffers"]:
-        print(f"  {b['name']}: {b['components']} x {b['dtype']}, {b['role']}, "
-              f"{b['bytes'] / 2**20:.2f} MiB")
-    if plan["bytes_per_particle_step"] is not None:
-        print(f"bytes moved per particle per step: {plan['bytes_per_particle_step']}")
-    for note in plan["notes"]:
-        print(f"note: {note}")
+        print(json.dumps(description, indent=2, default=str))
+    else:
+        print(description)
     return 0
 
 
@@ -204,6 +182,9 @@ def main(argv=None) -> int:
     except StreamsimError as exc:
         _log(f"streamsim: error: {exc}")
         return exc.exit_code
+    except BrokenPipeError:                  # `streamsim plan x | head`: the reader left
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - no flush error at exit
+        return 0
     except KeyboardInterrupt:
         _log("streamsim: interrupted (files on disk are complete: every write is atomic)")
         return 130

@@ -29,7 +29,7 @@ them for diagnostics. Gather passes add ``defines()`` to their build defines and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pyopencl as cl
@@ -65,19 +65,27 @@ class _GridPass(Pass):
         return self.items
 
 
-class NeighbourGrid:
-    """A uniform grid of cubic cells over the box ``origin + cell_size * dims``.
+def box_dims(lo, hi, cell_size: float, dim: int = 3) -> tuple[list, tuple]:
+    """(origin, dims) of the grid whose cells of ``cell_size`` cover [lo, hi] (z ignored
+    in 2D)."""
+    lo = [float(v) for v in lo] + [0.0] * (3 - len(lo))
+    hi = [float(v) for v in hi] + [0.0] * (3 - len(hi))
+    dims = [max(1, math.ceil((h - l) / cell_size)) for l, h in zip(lo, hi)]
+    if dim == 2:
+        dims[2] = 1
+    return lo, tuple(dims)
 
-    ``dims`` is (nx, ny, nz); use nz = 1 for 2D (z is then ignored). The grid owns
-    its scratch buffers; after ``update(state)`` these are valid until the next
-    update: ``cell_start`` (ncells + 1 uint32), ``sorted_keys`` and ``permutation``
-    (n uint32; sorted slot s holds the particle that was at index
-    ``permutation[s]`` before the reorder).
+
+class GridGeometry:
+    """A uniform grid of cubic cells over the box ``origin + cell_size * dims``, and the
+    radix sort's digits: everything about the grid that needs no device (a plan
+    describes the grid's passes from it; diagnostics count particles outside it).
+
+    ``dims`` is (nx, ny, nz); use nz = 1 for 2D (z is then ignored).
     """
 
-    def __init__(self, context: cl.Context, queue: cl.CommandQueue, origin, cell_size: float,
-                 dims, precision: str = "float32", local_size: int | None = None,
-                 chunk: int | None = None, max_digit_bits: int = 8):
+    def __init__(self, origin, cell_size: float, dims, precision: str = "float32",
+                 max_digit_bits: int = 8):
         dims = tuple(int(d) for d in dims)
         if len(dims) != 3 or min(dims) < 1:
             raise SceneError(f"grid dims must be three integers >= 1, got {dims!r}")
@@ -87,13 +95,11 @@ class NeighbourGrid:
         if ncells + 1 > MAX_CELLS:
             raise SceneError(f"grid has {ncells} cells, more than {MAX_CELLS - 1}; "
                              "use larger cells")
-        self.context, self.queue, self.precision = context, queue, precision
+        self.precision = precision
         self.origin = tuple(float(o) for o in origin) + (0.0,) * (3 - len(tuple(origin)))
         self.cell_size = float(cell_size)
         self.dims, self.ncells = dims, ncells
         self.dim = 2 if dims[2] == 1 else 3
-        self.local_size = local_size
-        self.chunk = chunk
         self.real = np.float32 if precision == "float32" else np.float64
         self.key_bits = max(1, (ncells - 1).bit_length())
         # Digit passes of at most max_digit_bits, split evenly (19 bits, 8 -> 3 passes
@@ -102,32 +108,25 @@ class NeighbourGrid:
         self.digit_passes = -(-self.key_bits // max_digit_bits)
         self.digit_bits = -(-self.key_bits // self.digit_passes)
         self.radix = 1 << self.digit_bits
-        self._built: dict[tuple, _GridPass] = {}
-        self._buffers: dict[str, cl.Buffer] = {}
-        self.n = None
-        self.cell_start = self.sorted_keys = self.permutation = None
 
     @classmethod
-    def for_box(cls, context, queue, lo, hi, cell_size: float, dim: int = 3, **kw) -> NeighbourGrid:
+    def for_box(cls, lo, hi, cell_size: float, dim: int = 3, **kw) -> GridGeometry:
         """The grid whose cells of ``cell_size`` cover the box [lo, hi] (z ignored in 2D)."""
-        lo = [float(v) for v in lo] + [0.0] * (3 - len(lo))
-        hi = [float(v) for v in hi] + [0.0] * (3 - len(hi))
-        dims = [max(1, math.ceil((h - l) / cell_size)) for l, h in zip(lo, hi)]
-        if dim == 2:
-            dims[2] = 1
-        return cls(context, queue, lo, cell_size, dims, **kw)
+        origin, dims = box_dims(lo, hi, cell_size, dim)
+        return cls(origin, cell_size, dims, **kw)
 
-    # --- what gather passes need ------------------------------------------------
     def defines(self) -> dict:
         return {"GRID_DIM": self.dim}
 
-    def arguments(self) -> list:
-        """Kernel arguments matching GRID_ARGS in kernels/grid.h (valid after update)."""
-        r = self.real
-        i = np.int32
-        return [r(self.origin[0]), r(self.origin[1]), r(self.origin[2]),
-                r(1.0 / self.cell_size), i(self.dims[0]), i(self.dims[1]), i(self.dims[2]),
-                self.cell_start]
+    def kernels(self, reorder=()) -> list[tuple[str, dict]]:
+        """The (kernel, defines) launches of one ``update`` that reorders ``reorder``."""
+        rd = {"RADIX": self.radix}
+        out = [("grid_assign", self.defines())]
+        for _ in range(self.digit_passes):
+            out += [("sort_histogram", rd), ("sort_scan", rd), ("sort_scatter", rd)]
+        out.append(("grid_ranges", self.defines()))
+        out += [("reorder", {"ATTRIBUTE": name}) for name in reorder]
+        return out
 
     # --- host-side mirror (tests, diagnostics, reference) -------------------------
     def cells_of(self, positions: np.ndarray) -> np.ndarray:
@@ -158,6 +157,46 @@ class NeighbourGrid:
         with np.errstate(invalid="ignore"):
             inside = np.all((p[:, axes] >= lo[axes]) & (p[:, axes] < hi[axes]), axis=1)
         return int(np.count_nonzero(~inside))
+
+
+class NeighbourGrid(GridGeometry):
+    """The grid on a device. It owns its scratch buffers; after ``update(state)`` these
+    are valid until the next update: ``cell_start`` (ncells + 1 uint32), ``sorted_keys``
+    and ``permutation`` (n uint32; sorted slot s holds the particle that was at index
+    ``permutation[s]`` before the reorder).
+    """
+
+    def __init__(self, context: cl.Context, queue: cl.CommandQueue, origin, cell_size: float,
+                 dims, precision: str = "float32", local_size: int | None = None,
+                 chunk: int | None = None, max_digit_bits: int = 8):
+        super().__init__(origin, cell_size, dims, precision, max_digit_bits)
+        self.context, self.queue = context, queue
+        self.local_size = local_size
+        self.chunk = chunk
+        self._built: dict[tuple, _GridPass] = {}
+        self._buffers: dict[str, cl.Buffer] = {}
+        self.n = None
+        self.cell_start = self.sorted_keys = self.permutation = None
+
+    @classmethod
+    def for_box(cls, context, queue, lo, hi, cell_size: float, dim: int = 3, **kw) -> NeighbourGrid:
+        """The grid whose cells of ``cell_size`` cover the box [lo, hi] (z ignored in 2D)."""
+        origin, dims = box_dims(lo, hi, cell_size, dim)
+        return cls(context, queue, origin, cell_size, dims, **kw)
+
+    @classmethod
+    def on_device(cls, context, queue, geometry: GridGeometry, **kw) -> NeighbourGrid:
+        return cls(context, queue, geometry.origin, geometry.cell_size, geometry.dims,
+                   precision=geometry.precision, max_digit_bits=geometry.max_digit_bits, **kw)
+
+    # --- what gather passes need ------------------------------------------------
+    def arguments(self) -> list:
+        """Kernel arguments matching GRID_ARGS in kernels/grid/grid.h (valid after update)."""
+        r = self.real
+        i = np.int32
+        return [r(self.origin[0]), r(self.origin[1]), r(self.origin[2]),
+                r(1.0 / self.cell_size), i(self.dims[0]), i(self.dims[1]), i(self.dims[2]),
+                self.cell_start]
 
     # --- the passes --------------------------------------------------------------
     def _pass(self, name: str, defines: dict, **fields) -> _GridPass:
@@ -284,3 +323,53 @@ class NeighbourGrid:
     def passes(self) -> list[dict]:
         """The passes built so far (name, defines), for the plan/diagnostics."""
         return [p.describe() for p in self._built.values()]
+
+
+@dataclass
+class GridSort(Pass):
+    """The plan entry of ``NeighbourGrid.update``: cell keys, the radix sort, the cell
+    ranges and, for the attributes in ``reorder``, the gather into sorted order (which
+    swaps those pairs itself). ``holder.grid`` is the device grid, made when the backend
+    builds the plan's resources. The sort's scatter passes are the one documented
+    exception to the stream rule (a scatter by sorted slot); tests/test_grid.py checks
+    them exactly instead."""
+    name: str = "grid_sort"
+    reads: tuple = ("position", "id")
+    geometry: GridGeometry | None = None
+    reorder: tuple = ()
+    holder: object = field(default=None, repr=False)
+
+    def build(self, context, precision) -> None:
+        self.precision = precision          # the grid compiles its kernels on first use
+
+    def enqueue(self, queue, state, uniforms: StepUniforms, local_size: int | None = None):
+        self.holder.grid.update(state, self.reorder)
+
+    def bytes_per_particle(self, state) -> int:
+        # keys and values (4 + 4 bytes, in and out) per digit pass, the position read,
+        # and each reordered attribute read and written
+        total = state.specs["position"].nbytes(1, state.precision) + 16 * self.geometry.digit_passes
+        for name in self.reorder:
+            total += 2 * state.specs[name].nbytes(1, state.precision)
+        return total
+
+    def describe_all(self) -> list[dict]:
+        out = []
+        for kernel, defines in self.geometry.kernels(self.reorder):
+            d = {"pass": kernel, "group": self.name, "defines": dict(defines), "reads": [],
+                 "writes": [], "reads_constant": [], "reads_scratch": [], "writes_scratch": [],
+                 "gather": False, "bytes_per_particle": None}
+            if kernel == "grid_assign":
+                d["reads"] = list(self.reads)
+                d["writes_scratch"] = ["keys", "values"]
+            elif kernel == "grid_ranges":
+                d["reads_scratch"], d["writes_scratch"] = ["keys"], ["cell_start"]
+            elif kernel == "reorder":
+                name = defines["ATTRIBUTE"]
+                d["reads"], d["writes"], d["reads_scratch"] = [name], [name], ["permutation"]
+            else:
+                d["reads_scratch"], d["writes_scratch"] = ["keys", "values"], ["keys", "values"]
+            if self.when is not None:
+                d["when"] = str(self.when)
+            out.append(d)
+        return out

@@ -66,6 +66,52 @@ def load_npz(path: Path, where: str) -> dict[str, np.ndarray]:
     return out
 
 
+def scene_file(scene: Scene) -> Path:
+    """``particles.file``, relative to the scene file."""
+    path = Path(scene.particles.file)
+    if not path.is_absolute() and scene.path:
+        path = Path(scene.path).parent / path
+    return path
+
+
+def npz_header(path: Path, where: str) -> dict[str, tuple]:
+    """{array name: shape} of an .npz, from the members' .npy headers alone (no data read)."""
+    import zipfile
+    shapes = {}
+    try:
+        with zipfile.ZipFile(path) as z:
+            for info in z.infolist():
+                if not info.filename.endswith(".npy"):
+                    continue
+                with z.open(info) as f:
+                    version = np.lib.format.read_magic(f)
+                    read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                            else np.lib.format.read_array_header_2_0)
+                    shape, _, _ = read(f)
+                shapes[info.filename[:-4]] = tuple(shape)
+    except FileNotFoundError:
+        raise SceneError(f"{where}: no such file {str(path)!r}") from None
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise SceneError(f"{where}: cannot read {str(path)!r} as .npz: {exc}") from None
+    if "position" not in shapes:
+        raise SceneError(f"{where}: {path.name} has no array 'position'")
+    return shapes
+
+
+def particle_count(scene: Scene) -> int:
+    """How many particles the scene's layout makes, without making them."""
+    p = scene.particles
+    if p.layout == "file":
+        shape = npz_header(scene_file(scene), f"{scene.path}: particles.file")["position"]
+        return int(shape[0]) if len(shape) == 2 else 0
+    return p.count
+
+
+def file_has_masses(scene: Scene) -> bool:
+    return (scene.particles.layout == "file"
+            and "mass" in npz_header(scene_file(scene), f"{scene.path}: particles.file"))
+
+
 def initial_state(scene: Scene) -> dict[str, np.ndarray]:
     """position, velocity (and mass, age, lifetime, births when used), float64."""
     p = scene.particles
@@ -73,9 +119,7 @@ def initial_state(scene: Scene) -> dict[str, np.ndarray]:
     n = p.count
     out: dict[str, np.ndarray] = {}
     if p.layout == "file":
-        path = Path(p.file)
-        if not path.is_absolute() and scene.path:
-            path = Path(scene.path).parent / path
+        path = scene_file(scene)
         out = load_npz(path, f"{scene.path}: particles.file")
         n = out["position"].shape[0]
     elif p.layout == "emitter":

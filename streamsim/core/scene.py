@@ -1,17 +1,23 @@
 """Scene files: TOML in, one frozen ``Scene`` out.
 
-Every key, its unit, default and range is declared here once (``meta``);
-docs/SCENES.md is generated from these declarations (``streamsim scene-docs``).
-Scene files are data only: nothing in them is evaluated.
+The tables every family may use (particles, time, output, forces, boundaries,
+emitter, render) are declared here; each physics family declares its own
+tables (``[nbody]``, ``[generator]``, ``[sph]``, ``[kinematic]``) beside its
+code, and the family a scene belongs to is the one whose marker table it has
+(streamsim/families/). Every key, its unit, default and range is declared once
+(``meta``); docs/SCENES.md is generated from these declarations (``streamsim
+scene-docs``). Scene files are data only: nothing in them is evaluated.
 """
 from __future__ import annotations
 
 import dataclasses
 import tomllib
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from streamsim.core.schema import (
+    parse_tagged,
     between,
     ge,
     gt,
@@ -231,14 +237,6 @@ class Render:
 
 
 @dataclass(frozen=True, kw_only=True)
-class NBody:
-    """Direct-summation self-gravity between all particles."""
-    G: float = meta(1.0, doc="gravitational constant", unit="m^3/(kg s^2)", check=gt(0.0))
-    softening: float = meta(0.01, doc="Plummer softening length eps", unit="m", check=ge(0.0))
-    compensated: bool = meta(False, doc="Kahan-compensated accumulation of the force sum")
-
-
-@dataclass(frozen=True, kw_only=True)
 class Scene:
     description: str
     seed: int
@@ -247,16 +245,14 @@ class Scene:
     fuse: bool
     compensated: bool
     particles: Particles
-    time: Time | None          # None for SPH, which chooses its own time step
+    time: Time | None          # None where the family picks dt itself (SPH)
     forces: tuple
     boundaries: tuple
     emitter: Emitter | None
     output: Output
     render: Render | None
-    nbody: NBody | None
-    generator: dict | None     # setup recipe for the N-body scenes (kepler, plummer, galaxies)
-    sph: dict | None           # handed whole to streamsim.families.sph
-    kinematic: dict | None     # handed whole to streamsim.families.kinematic.passes (morph, wave)
+    family: str = "particles"  # streamsim/families/: which family runs this scene
+    tables: Mapping[str, object] = field(default_factory=dict)  # the family's own tables
     path: str = ""
 
     @property
@@ -283,33 +279,33 @@ class _Top:
                              "(keeps the rounding error of x += dt*v out of long runs)")
 
 
+# The tables any family may take; each family says which of them it accepts.
 SECTIONS = {"particles": Particles, "time": Time, "output": Output, "emitter": Emitter,
-            "render": Render, "nbody": NBody}
-RAW_SECTIONS = ("sph", "kinematic", "generator")
+            "render": Render}
 LISTS = {"forces": FORCE_TYPES, "boundaries": BOUNDARY_TYPES}
+GENERIC_TABLES = frozenset(SECTIONS) | frozenset(LISTS)
 
 
 def _parse_list(items, types, where):
     if not isinstance(items, list):
-        raise SceneError(f"{where}: must be an array of tables ([[{where}]]), got {items!r}")
-    out = []
-    for i, item in enumerate(items):
-        sub = f"{where}[{i}]"
-        if not isinstance(item, dict):
-            raise SceneError(f"{sub}: must be a table, got {item!r}")
-        kind = item.get("type")
-        if kind not in types:
-            raise SceneError(f"{sub}.type: must be one of {', '.join(types)}; got {kind!r}")
-        out.append(parse(types[kind], item, sub))
-    return tuple(out)
+        raise SceneError(f"{where}: must be an array of tables ([[{where}]]), got "
+                         f"{type(items).__name__}")
+    return tuple(parse_tagged(types, item, f"{where}[{i}]") for i, item in enumerate(items))
 
 
 def scene_from_dict(data: dict, path: str = "<scene>") -> Scene:
     """Validate a plain dict (as from TOML) into a Scene; errors name ``path`` and the key."""
     from streamsim.core.integrators import INTEGRATORS
+    from streamsim.families.registry import family_for_tables
     try:
-        top_keys = {k: v for k, v in data.items()
-                    if k not in SECTIONS and k not in LISTS and k not in RAW_SECTIONS}
+        if not isinstance(data, dict):
+            raise SceneError(f"must be a TOML table, got {type(data).__name__}")
+        family = family_for_tables(data)
+        own = {t.name for t in family.tables}
+        for key in data:
+            if key in GENERIC_TABLES and key not in family.generic_tables:
+                raise SceneError(f"{key}: {family.refuses(key)}")
+        top_keys = {k: v for k, v in data.items() if k not in GENERIC_TABLES and k not in own}
         top = parse(_Top, top_keys, "")
         if top.integrator not in INTEGRATORS:
             raise SceneError(f"integrator: must be one of {', '.join(INTEGRATORS)}; "
@@ -320,49 +316,40 @@ def scene_from_dict(data: dict, path: str = "<scene>") -> Scene:
                 sections[key] = parse(cls, data[key], key)
             elif key in ("particles", "output"):
                 sections[key] = parse(cls, {}, key)
-            elif key == "time" and data.get("sph") is None:
-                raise SceneError("time.dt: is required")   # SPH chooses its own dt
+            elif key == "time" and family.fixed_dt:
+                raise SceneError("time.dt: is required")
             else:
                 sections[key] = None
         lists = {key: _parse_list(data.get(key, []), types, key) for key, types in LISTS.items()}
-        raw = {}
-        for key in RAW_SECTIONS:
-            value = data.get(key)
-            if value is not None and not isinstance(value, dict):
-                raise SceneError(f"{key}: must be a table, got {value!r}")
-            raw[key] = value
-        if raw["sph"] is not None:                 # validated at load, like every other table
-            from streamsim.families.sph.config import SPHConfig
-            try:
-                SPHConfig.from_table(raw["sph"], "")
-            except SceneError as exc:
-                raise SceneError(str(exc).removeprefix(": ")) from None
+        tables = {t.name: t.parse(data.get(t.name)) for t in family.tables}
         particles = sections["particles"]
         if not particles.layout:
             layout = "emitter" if sections["emitter"] else ("file" if particles.file else "random_box")
             particles = dataclasses.replace(particles, layout=layout)
         if particles.layout == "emitter" and sections["emitter"] is None:
             raise SceneError("particles.layout: \"emitter\" needs an [emitter] table")
-        if particles.layout != "file" and particles.count == 0 and raw["generator"] is None \
-                and raw["sph"] is None and raw["kinematic"] is None:
-            raise SceneError("particles.count: must be >= 1")
-        return Scene(path=str(path), particles=particles, forces=lists["forces"],
-                     boundaries=lists["boundaries"], time=sections["time"],
-                     output=sections["output"], emitter=sections["emitter"],
-                     render=sections["render"], nbody=sections["nbody"], sph=raw["sph"],
-                     kinematic=raw["kinematic"], generator=raw["generator"],
-                     **{f.name: getattr(top, f.name) for f in dataclasses.fields(_Top)})
+        scene = Scene(path=str(path), particles=particles, forces=lists["forces"],
+                      boundaries=lists["boundaries"], time=sections["time"],
+                      output=sections["output"], emitter=sections["emitter"],
+                      render=sections["render"], family=family.name, tables=tables,
+                      **{f.name: getattr(top, f.name) for f in dataclasses.fields(_Top)})
+        family.validate(scene)
+        return scene
     except SceneError as exc:
         raise SceneError(f"{path}: {exc}") from None
 
 
 def load_scene(path) -> Scene:
-    """Read and validate a scene file; every error is one line naming the file and key."""
-    path = Path(path)
+    """Read and validate a scene file, or a bundled scene by name (``load_scene("box")``);
+    every error is one line naming the file and key."""
+    path = resolve_scene(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise SceneError(f"{path}: no such scene file") from None
+        raise SceneError(f"{path}: no such scene file (bundled scenes: `streamsim list`)") from None
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") \
+            from None
     except OSError as exc:
         raise SceneError(f"{path}: cannot read: {exc.strerror}") from None
     try:
@@ -373,10 +360,10 @@ def load_scene(path) -> Scene:
 
 
 def resolve_scene(name_or_path) -> Path:
-    """A path, or the name of a bundled scene (``fountain`` -> scenes/fountain.toml)."""
+    """A path, or the name of a bundled scene (``fountain`` -> the package's fountain.toml)."""
     from streamsim.resources import SCENE_DIR
     p = Path(name_or_path)
-    if p.is_file() or p.suffix == ".toml":
+    if p.is_file() or p.suffix == ".toml" or len(p.parts) > 1:
         return p
     candidate = SCENE_DIR / f"{name_or_path}.toml"
     return candidate if candidate.exists() else p

@@ -14,8 +14,12 @@ for example `scenes/x.toml: forces[1].k: must be >= 0.0, got -1.0`, and make
 `streamsim run` exit with code 2.
 
 This file is generated: `streamsim scene-docs --out docs/SCENES.md`.
-Tables handed whole to a physics family (`[sph]`, `[kinematic]`, `[generator]`)
-are documented in docs/SPH.md, docs/RENDERING.md and docs/NBODY.md.
+
+A scene belongs to one physics family (streamsim/families/): the one whose
+marker table it has (`[nbody]`, `[sph]`, `[kinematic]`), or, with none of them,
+independent particles. Each family takes some of the shared tables below and
+has tables of its own, listed after them; a table a family does not take is
+an error.
 """
 
 
@@ -42,6 +46,22 @@ def scene_docs() -> str:
         for key, cls in types.items():
             parts += [f"### type = \"{key}\"", (cls.__doc__ or "").strip(),
                       _table([r for r in describe(cls) if r["key"] != "type"])]
+    from streamsim.families.registry import FAMILIES
+    for family in FAMILIES:
+        shared = ", ".join(f"`[{k}]`" for k in sorted(family.generic_tables)) or "none"
+        marker = f"scenes with an `[{family.marker}]` table" if family.marker else \
+            "scenes without a family table"
+        parts += [f"## Family `{family.name}`",
+                  f"{marker.capitalize()} ({family.doc}). Shared tables it takes: {shared}."]
+        for table in family.tables:
+            parts.append(f"### [{table.name}]" + (" (required)" if table.required else ""))
+            if isinstance(table.schema, dict):
+                parts.append(table.doc.strip())
+                for key, cls in table.schema.items():
+                    parts += [f"#### type = \"{key}\"", (cls.__doc__ or "").strip(),
+                              _table([r for r in describe(cls) if r["key"] != "type"])]
+            else:
+                parts += [(table.schema.__doc__ or "").strip(), _table(describe(table.schema))]
     parts.append("## Testing aid\n`streamsim run SCENE --inject-nan STEP[:INDEX]` overwrites one "
                  "particle's position with NaN after STEP, to check that a run stops with exit "
                  "code 3 at the next check and keeps its last good snapshot.")

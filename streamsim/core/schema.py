@@ -186,6 +186,23 @@ def parse(cls, table, where: str):
         _fail(join(where, key) if msg else where, msg or key)
 
 
+def parse_tagged(types: dict, table, where: str, tag: str = "type"):
+    """A table whose ``tag`` key picks its dataclass from ``types`` (``[generator]``,
+    ``[kinematic]``, each ``[[forces]]`` item)."""
+    if not isinstance(table, dict):
+        _fail(where, f"must be a table, got {_short(table)}")
+    kind = table.get(tag)
+    if not isinstance(kind, str) or kind not in types:
+        _fail(join(where, tag), f"must be one of {', '.join(types)}; got {_short(kind)}")
+    return parse(types[kind], table, where)
+
+
+def _short(value, limit: int = 60) -> str:
+    """repr(value), cut to ``limit`` characters: error messages stay one short line."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def describe(cls) -> list[dict]:
     """Rows of (key, type, unit, default, allowed, doc) for the docs."""
     rows = []

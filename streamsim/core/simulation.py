@@ -1,50 +1,57 @@
-"""The Python API: a Simulation built from a scene, stepped, read as numpy arrays.
+"""The Python API: one Simulation for every family, stepped, read as numpy arrays.
 
     import streamsim
-    sim = streamsim.Simulation(streamsim.load_scene("scenes/fountain.toml"))
-    sim.run(100)
+    sim = streamsim.Simulation(streamsim.load_scene("fountain"))   # or "dambreak", ...
+    sim.step(100)
     state = sim.state()          # {"position": (N, 3) array, "velocity": ..., ...}
+    print(sim.describe_plan())   # the passes of one step
 
-Two backends run the same plan: ``opencl`` (the kernels) and ``numpy`` (each
-pass's numpy twin, float64 by default).
+The scene's family (streamsim/families/) builds the plan; two backends run
+it: ``opencl`` (the kernels) and ``numpy`` (each pass's numpy twin, float64 by
+default) where the plan has twins. A step runs the plan's passes whose
+schedule includes it; a plan with an adaptive time step leaves the next dt in
+a scratch buffer, which is read back after the step.
 """
 from __future__ import annotations
+
+import math
+from pathlib import Path
 
 import numpy as np
 import pyopencl as cl
 
 from streamsim.core.device import Device, get_device
-from streamsim.core.initial import initial_state
 from streamsim.core.passes.base import StepUniforms
 from streamsim.core.passes.local import LocalPass
-from streamsim.core.plan import Plan, build_plan
-from streamsim.core.scene import Scene
+from streamsim.core.plan import BACKENDS, Plan, PlanDescription
+from streamsim.core.scene import Scene, load_scene
 from streamsim.core.state import DeviceState
 from streamsim.errors import DeviceError, NumericalError, SceneError
 
-BACKENDS = ("opencl", "numpy")
-
 
 class OpenCLBackend:
-    def __init__(self, plan: Plan, n: int, device: Device, local_size: int | None,
+    def __init__(self, plan: Plan, device: Device, local_size: int | None,
                  lanes: int | None = None):
         self.plan, self.device, self.local_size = plan, device, local_size
-        device.check_precision(plan.precision)
-        total, largest = DeviceState.nbytes(n, plan.attributes, plan.precision)
-        device.check_memory(total, largest)
+        n = plan.n
         if local_size is not None:
             if local_size < 1 or local_size > device.cl_device.max_work_group_size:
                 raise DeviceError(f"local size {local_size} is outside 1..."
                                   f"{device.cl_device.max_work_group_size} for {device.info.name!r}")
+        total, _ = DeviceState.nbytes(n, plan.attributes, plan.precision)
         try:
             self.state = DeviceState(device.context, device.queue, n, plan.attributes,
                                      plan.precision)
+            for r in plan.resources:
+                r.build(device.context, device.queue, plan.precision, local_size)
         except cl.MemoryError as exc:
             raise DeviceError(f"device out of memory allocating {total / 2**20:.1f} MiB: {exc}") from None
-        for p in plan.prologue + plan.passes:
+        for p in plan.all_passes():
             if lanes is not None and isinstance(p, LocalPass):
                 p.lanes = lanes
             p.build(device.context, plan.precision)
+        real = np.float32 if plan.precision == "float32" else np.float64
+        self._dt_host = np.zeros(1, dtype=real)
 
     def load(self, arrays: dict[str, np.ndarray], uniforms: StepUniforms) -> None:
         for name in self.state.specs:
@@ -54,11 +61,18 @@ class OpenCLBackend:
     def _run(self, passes, uniforms) -> None:
         queue = self.device.queue
         for p in passes:
-            p.enqueue(queue, self.state, uniforms, self.local_size)
-            self.state.swap(p.writes)
+            if p.runs(uniforms.step):
+                p.enqueue(queue, self.state, uniforms, self.local_size)
+                self.state.swap(p.writes)
 
     def step(self, uniforms: StepUniforms) -> None:
         self._run(self.plan.passes, uniforms)
+
+    def next_dt(self) -> float:
+        """The dt the step left in the plan's scratch buffer (a blocking read: it waits
+        for the step)."""
+        cl.enqueue_copy(self.device.queue, self._dt_host, self.state.scratch[self.plan.dt_scratch])
+        return float(self._dt_host[0])
 
     def read(self) -> dict[str, np.ndarray]:
         return self.state.download_all()
@@ -68,11 +82,11 @@ class OpenCLBackend:
 
 
 class NumpyBackend:
-    def __init__(self, plan: Plan, n: int):
-        self.plan, self.n = plan, n
+    def __init__(self, plan: Plan):
+        self.plan, self.n = plan, plan.n
         self.arrays: dict[str, np.ndarray] = {}
         self.scratch: dict[str, np.ndarray] = {}
-        for p in plan.prologue + plan.passes:
+        for p in plan.all_passes():
             p.build_reference(plan.precision)
 
     def load(self, arrays, uniforms):
@@ -83,12 +97,17 @@ class NumpyBackend:
 
     def _run(self, passes, uniforms):
         for p in passes:
+            if not p.runs(uniforms.step):
+                continue
             out = p.reference(self.arrays, self.scratch, uniforms)
             for name, value in out.items():
                 (self.arrays if name in self.arrays else self.scratch)[name] = value
 
     def step(self, uniforms):
         self._run(self.plan.passes, uniforms)
+
+    def next_dt(self) -> float:
+        return float(self.scratch[self.plan.dt_scratch].reshape(-1)[0])
 
     def read(self):
         return {k: v.copy() for k, v in self.arrays.items()}
@@ -98,11 +117,16 @@ class NumpyBackend:
 
 
 class Simulation:
-    """One scene, one backend, one state; ``step`` advances it, ``state`` reads it."""
+    """One scene, one backend, one state; ``step`` advances it, ``state`` reads it.
 
-    def __init__(self, scene: Scene, backend: str = "opencl", precision: str | None = None,
-                 device: Device | str | None = None, local_size: int | None = None,
-                 lanes: int | None = None):
+    ``scene`` is a Scene, a scene file or the name of a bundled scene."""
+
+    def __init__(self, scene: Scene | str | Path, backend: str = "opencl",
+                 precision: str | None = None, device: Device | str | None = None,
+                 local_size: int | None = None, lanes: int | None = None):
+        from streamsim.families.registry import family_of
+        if not isinstance(scene, Scene):
+            scene = load_scene(scene)
         if backend not in BACKENDS:
             raise SceneError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
         if precision is not None and precision not in ("float32", "float64"):
@@ -110,33 +134,42 @@ class Simulation:
         if precision is None:
             precision = "float64" if backend == "numpy" else scene.precision
         self.scene, self.backend_name, self.precision = scene, backend, precision
-        self.plan = build_plan(scene, precision)
+        self.family = family_of(scene)
+        self.plan = self.family.plan(scene, precision)
+        if backend not in self.plan.backends:
+            raise SceneError(f"{scene.path}: --backend {backend}: {self.plan.backend_note}")
+        self.n = self.plan.n
         if backend == "opencl":
-            # Device checks (fp64, memory for the count the scene asks for) come before
-            # any allocation, host or device.
+            # Device checks (fp64, memory for the count the plan holds) come before any
+            # allocation, host or device.
             self.device = device if isinstance(device, Device) else get_device(device)
             self.device.check_precision(precision)
-            if scene.particles.layout != "file" and scene.particles.count:
-                self.device.check_memory(*DeviceState.nbytes(scene.particles.count,
-                                                             self.plan.attributes, precision))
+            total, largest = DeviceState.nbytes(self.n, self.plan.attributes, precision)
+            self.device.check_memory(total + self.plan.scratch_bytes, largest)
         else:
             self.device = None
-        initial = self.plan.initial_state() if self.plan.initial_state else initial_state(scene)
-        self.n = initial["position"].shape[0]
+        initial = self.plan.initial_state()
+        if initial["position"].shape[0] != self.n:
+            raise SceneError(f"{scene.path}: the initial state has {initial['position'].shape[0]} "
+                             f"particles, the plan {self.n}")
         self.mass = initial.get("mass")
         if backend == "opencl":
-            # lanes: particles per work-item of the per-particle passes (kernels/lanes.h);
+            # lanes: particles per work-item of the per-particle passes (kernels/core/lanes.h);
             # None picks the device's (build.default_lanes). Results are the same bits.
-            self.backend = OpenCLBackend(self.plan, self.n, self.device, local_size, lanes)
+            self.backend = OpenCLBackend(self.plan, self.device, local_size, lanes)
         else:
-            self.backend = NumpyBackend(self.plan, self.n)
+            self.backend = NumpyBackend(self.plan)
         self.steps_done = 0
-        self.dt = scene.time.dt
+        # a fixed dt, or with an adaptive plan the last step's (0 before the first)
+        self.dt = self.plan.dt if self.plan.dt is not None else 0.0
+        self._time = 0.0
         self.backend.load(initial, self._uniforms())
 
     # --- stepping -------------------------------------------------------------------
     @property
     def time(self) -> float:
+        if self.plan.adaptive:
+            return self._time                # the sum of the steps taken, in float64
         return self.steps_done * self.dt     # t = k dt exactly: no drift from summing dt
 
     def _uniforms(self) -> StepUniforms:
@@ -145,7 +178,24 @@ class Simulation:
     def step(self, count: int = 1) -> None:
         for _ in range(count):
             self.backend.step(self._uniforms())
+            if self.plan.adaptive:
+                dt = self.backend.next_dt()
+                if not (dt > 0 and math.isfinite(dt)):
+                    self.check_finite()
+                    raise NumericalError(f"step {self.steps_done}: the time step the device "
+                                         f"chose is {dt!r} (a non-finite rate)",
+                                         step=self.steps_done)
+                self.dt = dt
+                self._time += dt
             self.steps_done += 1
+
+    def advance_to(self, t: float) -> None:
+        """Step until the clock reaches ``t`` (to within 1e-12 s)."""
+        if not self.plan.adaptive:
+            self.step(max(0, math.ceil((t - 1e-12) / self.dt) - self.steps_done))
+            return
+        while self.time < t - 1e-12:
+            self.step()
 
     run = step
 
@@ -153,9 +203,17 @@ class Simulation:
         self.backend.finish()
 
     # --- state --------------------------------------------------------------------------
+    @property
+    def device_state(self) -> DeviceState | None:
+        """The device buffers (OpenCL backend), for passes that read the state in place
+        (diagnostics on the device, the render pack); None on the numpy backend."""
+        return getattr(self.backend, "state", None) if self.backend_name == "opencl" else None
+
     def state(self) -> dict[str, np.ndarray]:
         """The current state as numpy arrays (a copy), plus ``alive`` with an emitter."""
         arrays = self.backend.read()
+        if self.plan.present is not None:
+            arrays = self.plan.present(arrays)
         if "births" in arrays:
             arrays["alive"] = (arrays["births"] > 0) & (arrays["age"] < arrays["lifetime"])
         if self.mass is not None:
@@ -170,11 +228,17 @@ class Simulation:
         return self.plan.mass_each if self.plan.mass_each is not None else \
             self.scene.particles.mass
 
-    def restore(self, arrays: dict[str, np.ndarray], steps_done: int) -> None:
-        """Load a saved state (a snapshot) and the step it was taken at."""
+    def restore(self, arrays: dict[str, np.ndarray], steps_done: int, time: float | None = None,
+                dt: float | None = None) -> None:
+        """Load a saved state (a snapshot): its arrays, the step it was taken at and, for
+        an adaptive time step, the clock and the last dt."""
         missing = [s.name for s in self.plan.attributes if s.name not in arrays]
         if missing:
             raise SceneError(f"snapshot lacks {', '.join(missing)}")
+        if self.plan.adaptive:
+            if time is None or dt is None:
+                raise SceneError("snapshot lacks the time and dt an adaptive step needs")
+            self._time, self.dt = float(time), float(dt)
         self.steps_done = int(steps_done)
         self.backend.load(arrays, self._uniforms())
 
@@ -196,5 +260,5 @@ class Simulation:
     def plan_attribute_names(self) -> set[str]:
         return {s.name for s in self.plan.attributes}
 
-    def describe_plan(self) -> dict:
-        return self.plan.describe(self.n)
+    def describe_plan(self) -> PlanDescription:
+        return self.plan.describe()

@@ -48,15 +48,16 @@ dt <= 0.25 h / c, 0.125 h^2 / nu, 0.25 sqrt(h / |a|)).
 SceneError naming the suggested dt; one that is close to a limit or only
 inaccurate yields warnings the engine prints.
 
-``check_scene_dt(scene)`` is the pre-run check of ``streamsim run``
-(streamsim/run/runner.py calls it before anything is built): it derives the
-frequencies from the scene and calls ``check_dt``. What it reads:
+``check_scene_dt(scene)`` is the pre-run check of a scene with a fixed dt (each
+family's ``check_dt``, which ``streamsim run`` calls before anything is built,
+uses it with the family's own terms): it derives the frequencies from the scene
+and calls ``check_dt``. What it reads:
 
 * springs: w^2 = sum k; attractors with softening eps > 0: the core frequency
   w0^2 = GM / eps^3 (the largest over attractors, added to the springs' w^2:
   the stiffness at the worst point); an attractor with eps = 0 only warns;
 * linear drag: the summed rate k (quadratic drag and vortices are not checked);
-* ``[nbody]``: stability of a bound pair through each other's softened core,
+* ``[nbody]`` (streamsim/families/nbody/family.py): stability of a bound pair through each other's softened core,
   w0 = sqrt(G (m_i + m_j) / eps^3) with the largest pair mass (``check_dt``'s
   nbody term, which also warns above 0.2 / w0); accuracy: a warning when dt
   exceeds the softening crossing time eps / sqrt(G M / R) with the total mass
@@ -66,7 +67,7 @@ frequencies from the scene and calls ``check_dt``. What it reads:
   which refused every bundled N-body scene. A two-body ``kepler`` generator
   checks its pericentre frequency sqrt(G M / r_p^3) instead (its closest
   approach is known), without the no-softening warning;
-* ``[sph]``: the SPH driver (streamsim/sph) picks its own step on the device
+* ``[sph]`` (streamsim/families/sph/family.py): the SPH plan picks its own step on the device
   every step (CFL, viscous and force limits), so ``time.dt`` does not apply;
   what is fixed before the run is the Courant factor: ``sph.cfl`` h / c0 (the
   first step) above twice the CFL limit 0.25 h / c0 of Morris et al. (1997)
@@ -399,80 +400,22 @@ def scene_omega(scene) -> tuple[float, list[str], list[str]]:
     return math.sqrt(w2), sources, warnings
 
 
-def _nbody_masses(scene) -> tuple[float, float, float | None]:
-    """(total mass, largest pair mass m_i + m_j, system radius or None) of an N-body scene,
-    from its generator or its particle layout (a file layout's own masses are not read:
-    count x particles.mass stands in for them)."""
-    gen = scene.generator or {}
-    kind = gen.get("type")
-    p = scene.particles
-    if kind == "kepler":
-        m1, m2 = float(gen.get("m1", 0.6)), float(gen.get("m2", 0.4))
-        return m1 + m2, m1 + m2, float(gen.get("a", 1.0))
-    if kind in ("plummer", "galaxies"):
-        from streamsim.families.nbody.family import HENON_PLUMMER_SCALE
-        total = float(gen.get("total_mass", 1.0))
-        return total, 2 * total / max(p.count, 2), float(gen.get("scale", HENON_PLUMMER_SCALE))
-    radius = None
-    if p.layout in ("random_sphere", "disc"):
-        radius = p.radius
-    elif p.layout in ("random_box", "lattice"):
-        radius = 0.5 * math.dist(p.min, p.max)
-    return p.count * p.mass, 2 * p.mass, radius or None
-
-
-def _sph_check(scene, strict: bool) -> list[str]:
-    from streamsim.families.sph.config import SPHConfig, SPHParameters
-    cfg = SPHConfig.from_table(scene.sph, scene.path)
-    p = SPHParameters.from_config(cfg)
-    limit = sph_dt_terms(p.h, p.c0)["cfl"]           # 0.25 h / c0, Morris et al. (1997)
-    first = min(cfg.cfl * p.h / p.c0, p.dt_cap)
-    text = (f"sph.cfl = {cfg.cfl:g}: the first SPH step {first:.3g} s is {first / limit:.3g} "
-            f"times the CFL limit 0.25 h/c0 = {limit:.3g} s (Morris et al. 1997)")
-    if first > 2 * limit:
-        message = f"{text}; use sph.cfl <= 0.25"
-        if strict:
-            raise SceneError(message)
-        return [message]
-    return [text] if first > limit else []
-
-
-def check_scene_dt(scene, strict: bool = True) -> list[str]:
-    """The pre-run dt check of a scene (see the module docstring for what it reads).
+def check_scene_dt(scene, strict: bool = True, *, omega_terms=(), nbody: dict | None = None,
+                   warnings=()) -> list[str]:
+    """The pre-run dt check of a scene with a fixed ``time.dt`` (see the module docstring
+    for what it reads). A family adds its own terms: ``omega_terms`` (angular frequency,
+    label) pairs, the ``nbody`` softened-pair term of ``check_dt`` and ``warnings``.
 
     Returns warnings (for the runner's log); an unstable configuration raises
     SceneError naming ``time.dt`` and the suggested dt, or with ``strict=False``
     (``streamsim run --allow-unstable``) becomes the first warning."""
     where = f"{scene.path}: " if scene.path else ""
-    if scene.sph is not None:
-        try:
-            return _sph_check(scene, strict)
-        except SceneError as exc:
-            raise SceneError(f"{where}{exc} (--allow-unstable runs it anyway)") from None
-    omega, sources, warnings = scene_omega(scene)
+    omega, sources, found_warnings = scene_omega(scene)
+    for w, label in omega_terms:
+        omega = math.sqrt(omega * omega + w * w)
+        sources.append(label)
+    found_warnings += list(warnings)
     drag = sum(f.k for f in scene.forces if isinstance(f, LinearDrag))
-    nbody = None
-    if scene.nbody is not None:
-        nb = scene.nbody
-        total, pair, radius = _nbody_masses(scene)
-        gen = scene.generator or {}
-        if gen.get("type") == "kepler":
-            # the closest approach is known: the pericentre frequency stands in for the core
-            rp = float(gen.get("a", 1.0)) * (1.0 - float(gen.get("e", 0.5)))
-            wp = math.sqrt(nb.G * total / rp ** 3)
-            omega = math.sqrt(omega * omega + wp * wp)
-            sources.append(f"Kepler pericentre sqrt(G M / r_p^3) = {wp:.4g}")
-        if nb.softening > 0 or gen.get("type") != "kepler":
-            # stability: a bound pair passing through each other's softened core
-            # oscillates at sqrt(G (m_i + m_j) / eps^3)
-            nbody = {"eps": nb.softening, "G": nb.G, "mass": pair}
-        if nb.softening > 0 and radius:
-            # accuracy: the softening crossing time at the system's speed sqrt(G M / R)
-            crossing = nb.softening / math.sqrt(nb.G * total / radius)
-            if scene.time.dt > crossing:
-                warnings.append(f"time.dt = {scene.time.dt:g} exceeds the softening crossing "
-                                f"time eps / sqrt(G M / R) = {crossing:.3g} (M = {total:g}, "
-                                f"R = {radius:.3g}): a particle moves more than eps per step")
     try:
         found = check_dt(scene.time.dt, scene.integrator, omega=omega or None, drag=drag or None,
                          steps=scene.time.steps, nbody=nbody, strict=True)
@@ -486,4 +429,4 @@ def check_scene_dt(scene, strict: bool = True) -> list[str]:
             scene.time.dt, scene.integrator, omega=omega or None, drag=drag or None,
             steps=scene.time.steps, nbody=nbody, strict=False)[1:]
     unstable = [w for w in found if w.startswith("unstable, running anyway")]
-    return unstable + warnings + [w for w in found if w not in unstable]
+    return unstable + found_warnings + [w for w in found if w not in unstable]

@@ -8,7 +8,7 @@ inside its step loop (whose progress bar shows the frames' cost too), then
 One frame:
 
 1. **pack** — on the OpenCL backend the stream pass ``pack_render`` runs over
-   the device state (``sim.backend.state``) into the float32 scratch buffer;
+   the device state (``sim.device_state``) into the float32 scratch buffer;
    on the numpy backend ``streamsim.render.reference.pack_render`` packs
    ``sim.state()`` (reading the state is then the *download*);
 2. **download** — the packed (n, 4) float32 arrays to the host;
@@ -32,6 +32,7 @@ from streamsim.core.params import unit
 from streamsim.core.passes.base import StepUniforms
 from streamsim.core.scene import Box, Gravity, Plane, Render, Scene, Sphere
 from streamsim.errors import SceneError
+from streamsim.families.registry import family_of
 from streamsim.render.pack import PackRender, parse_colour_by
 from streamsim.render.reference import pack_render as pack_reference
 from streamsim.render.video import frame_path, progress, write_png, write_video
@@ -54,8 +55,9 @@ def scene_up(scene: Scene, cfg: Render) -> np.ndarray:
     plane's normal, else against gravity, else +z for the kinematic sheets (they lie in
     the xy-plane), else the schema's default (+y)."""
     if scene.render is None:
-        if scene.kinematic is not None:
-            return np.array([0.0, 0.0, 1.0])
+        up = family_of(scene).render_up(scene)
+        if up is not None:
+            return unit(up)
         for b in scene.boundaries:
             if isinstance(b, Plane):
                 return unit(b.normal)
@@ -142,13 +144,9 @@ class RenderJob:
         video = Path(opts.video).absolute() if opts.video else None   # relative: to the cwd
         if video is not None and video.suffix.lower() not in (".mp4", ".gif"):
             raise SceneError(f"--video: must end in .mp4 or .gif, got {video.name}")
-        if scene.kinematic is not None:
-            from streamsim.families.kinematic.family import colour_by as kinematic_colour_by
-            colour_by = cfg.colour_by if cfg.colour_by == "none" else kinematic_colour_by(scene)
-        else:
-            colour_by = cfg.colour_by
+        colour_by = family_of(scene).render_colour_by(scene, cfg.colour_by)
         pack = PackRender.for_specs(sim.plan.attributes, colour_by=colour_by)
-        opencl = hasattr(sim.backend, "state")
+        opencl = sim.device_state is not None
         if opencl:
             pack.build(sim.device.context, sim.precision)
 
@@ -182,7 +180,7 @@ class RenderJob:
 
     # --- one frame -------------------------------------------------------------------
     def _pack_opencl(self, sim):
-        state, queue = sim.backend.state, sim.device.queue
+        state, queue = sim.device_state, sim.device.queue
         t0 = time.perf_counter()
         self.pack.enqueue(queue, state, StepUniforms(sim.dt, sim.time, sim.steps_done))
         queue.finish()

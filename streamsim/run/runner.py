@@ -1,17 +1,22 @@
-"""A batch run: the loop behind ``streamsim run``.
+"""A batch run: the loop behind ``streamsim run``, the same for every family.
 
-Steps the simulation in chunks between events (diagnostics, snapshots,
-frames); at each snapshot the state is checked for NaN/Inf before it is
+The family's cadence (streamsim/families/base.py: ``Cadence``) says when the run
+ends (a number of steps, or a simulated time) and when a diagnostics row is
+recorded (every k steps, or every interval of simulated time). The loop steps
+in chunks between events (diagnostics, snapshots, frames; one step at a time
+where the time step is chosen on the device or events fall at simulated
+times). At each snapshot the state is checked for NaN/Inf before it is
 written, so the last snapshot on disk is always a good one. Every file is
 written atomically (outputs.py). ``--resume`` reloads the run's own copy of
-the scene and options from the output folder and the last snapshot, and
-continues bit for bit as the uninterrupted run would have.
+the scene and options from the output folder and the last snapshot (with the
+clock and last dt where the step is adaptive), and continues bit for bit as
+the uninterrupted run would have.
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 import platform
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,14 +24,23 @@ from pathlib import Path
 import numpy as np
 
 from streamsim import __version__
-from streamsim.core.diagnostics import BASE_COLUMNS, base_diagnostics
-from streamsim.core.scene import Scene, load_scene, scene_from_dict
+from streamsim.core.scene import Scene, load_scene
 from streamsim.core.simulation import Simulation
-from streamsim.core.stability import check_scene_dt
 from streamsim.errors import NumericalError, SceneError
-from streamsim.run.outputs import read_csv, read_json, read_npz, write_csv, write_json, write_npz
+from streamsim.families.registry import family_of
+from streamsim.run.outputs import (
+    atomic_write_text,
+    read_csv,
+    read_json,
+    read_npz,
+    write_csv,
+    write_json,
+    write_npz,
+)
+from streamsim.run.progress import Progress
 
 SNAPSHOT_DIR = "snapshots"
+TIME_SLACK = 1e-12     # s: a clock within this of an event time has reached it
 
 
 @dataclass
@@ -47,9 +61,12 @@ class RunOptions:
 
 def apply_overrides(scene: Scene, opts: RunOptions) -> Scene:
     changes = {}
-    if opts.dt is not None and scene.time is not None:
-        if not opts.dt > 0:
-            raise SceneError(f"--dt: must be > 0, got {opts.dt}")
+    family = family_of(scene)
+    if opts.dt is not None:
+        if not family.fixed_dt:
+            raise SceneError(f"{scene.path}: --dt: {family.refuses('time')}")
+        if not (opts.dt > 0 and math.isfinite(opts.dt)):
+            raise SceneError(f"--dt: must be a finite number > 0, got {opts.dt}")
         changes["time"] = dataclasses.replace(scene.time, dt=opts.dt)
     if opts.steps is not None and opts.steps < 0:
         raise SceneError(f"--steps: must be >= 0, got {opts.steps}")
@@ -86,37 +103,6 @@ def library_versions() -> dict:
     return versions
 
 
-class Progress:
-    """A tqdm bar on a terminal; plain lines (every ~10%) in a log."""
-
-    def __init__(self, total: int, initial: int, quiet: bool, log, unit: str = "step"):
-        self.total, self.done, self.log, self.bar = total, initial, log, None
-        self.unit = unit
-        self.quiet = quiet
-        self.next_line = initial + max(1, total // 10)
-        self.t0 = time.perf_counter()
-        if not quiet and sys.stderr.isatty():
-            from tqdm import tqdm
-            self.bar = tqdm(total=total, initial=initial, unit=unit, file=sys.stderr,
-                            dynamic_ncols=True)
-
-    def update(self, n: int, **info) -> None:
-        self.done += n
-        if self.bar is not None:
-            self.bar.update(n)
-            if info:
-                self.bar.set_postfix(info, refresh=False)
-        elif not self.quiet and (self.done >= self.next_line or self.done == self.total):
-            rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
-            self.log(f"{self.unit} {self.done}/{self.total} "
-                     f"({100 * self.done / max(self.total, 1):.0f}%), {rate:.1f} {self.unit}s/s")
-            self.next_line = self.done + max(1, self.total // 10)
-
-    def close(self):
-        if self.bar is not None:
-            self.bar.close()
-
-
 @dataclass
 class Run:
     scene: Scene
@@ -126,87 +112,121 @@ class Run:
     log: object = print
     rows: list = field(default_factory=list)
 
-    def _columns(self) -> list[str]:
-        extra = self.sim.plan.extra_diagnostics
-        return BASE_COLUMNS + (list(extra.columns) if extra is not None else [])
-
-    def diagnostics_row(self, arrays) -> dict:
-        sim = self.sim
-        row = base_diagnostics(arrays, sim.particle_mass, sim.steps_done, sim.time)
-        extra = sim.plan.extra_diagnostics
-        if extra is not None:
-            row.update(extra(sim, arrays))
-        return row
-
     def build(self) -> None:
         """Make the simulation (device checks, compile); nothing is written yet."""
         self.sim = Simulation(self.scene, backend=self.opts.backend, precision=self.opts.precision,
                               device=self.opts.device)
+        self.family = family_of(self.scene)
+        cadence = self.family.cadence(self.scene)
+        if self.opts.steps is not None:           # --steps: the run's length (a cap at t_end)
+            cadence = dataclasses.replace(cadence, steps=self.opts.steps)
+        self.cadence = cadence
+
+    # --- events -------------------------------------------------------------------------
+    def finished(self) -> bool:
+        c, sim = self.cadence, self.sim
+        return ((c.steps is not None and sim.steps_done >= c.steps)
+                or (c.t_end is not None and sim.time >= c.t_end - TIME_SLACK))
+
+    def _sample_index(self) -> int:
+        """How many diagnostics intervals of simulated time the clock has passed."""
+        return int(math.floor((self.sim.time + TIME_SLACK) / self.cadence.diagnostics_interval))
+
+    def diagnostics_due(self) -> bool:
+        c, sim = self.cadence, self.sim
+        if c.diagnostics_every:
+            return sim.steps_done % c.diagnostics_every == 0
+        index = self._sample_index()
+        if index > self._samples:
+            self._samples = index
+            return True
+        return False
 
     def start(self, resume: bool) -> None:
         self.snapshots = self.out / SNAPSHOT_DIR
+        sim = self.sim
         if resume:
             snap = last_snapshot(self.out)
             if snap is None:
                 raise SceneError(f"{self.out}: nothing to resume (no snapshot in {SNAPSHOT_DIR}/)")
             data = read_npz(snap)
-            self.sim.restore(data, int(data["step"]))
+            sim.restore(data, int(data["step"]), time=data.get("time"), dt=data.get("dt"))
             self.rows = [r for r in read_csv(self.out / "diagnostics.csv")
-                         if int(r["step"]) <= self.sim.steps_done] \
+                         if int(r["step"]) <= sim.steps_done] \
                 if (self.out / "diagnostics.csv").exists() else []
-            self.log(f"resuming from {snap.name} (step {self.sim.steps_done})")
+            self.log(f"resuming from {snap.name} (step {sim.steps_done}, t = {sim.time:.6g})")
         else:
             self.snapshots.mkdir(parents=True, exist_ok=True)
-            arrays = self.sim.state()
-            self.sim.check_finite(arrays)
-            self.write_snapshot(arrays)
-            self.rows = [self.diagnostics_row(arrays)]
+            arrays = sim.state()
+            sim.check_finite(arrays)
+            self.rows = [sim.plan.diagnostics(sim, arrays)]
             self.write_diagnostics()
+            self.write_snapshot(arrays)
+        self._samples = self._sample_index() if self.cadence.diagnostics_interval else 0
 
     def write_snapshot(self, arrays) -> None:
-        saved = {k: v for k, v in arrays.items() if k in self.sim.plan_attribute_names()}
-        write_npz(self.snapshots / snapshot_name(self.sim.steps_done), saved,
-                  step=self.sim.steps_done, time=self.sim.time)
+        sim = self.sim
+        saved = {k: v for k, v in arrays.items() if k in sim.plan_attribute_names()}
+        extra = {"dt": sim.dt} if sim.plan.adaptive else {}
+        write_npz(self.snapshots / snapshot_name(sim.steps_done), saved, step=sim.steps_done,
+                  time=sim.time, **extra)
 
     def write_diagnostics(self) -> None:
-        write_csv(self.out / "diagnostics.csv", self._columns(), self.rows)
+        write_csv(self.out / "diagnostics.csv", self.sim.plan.diagnostic_columns, self.rows)
+
+    def _next_stop(self, render_every: int) -> int:
+        """The step count to step to before the next event (one step at a time where an
+        event can fall between steps: an adaptive dt, or events at simulated times)."""
+        sim, c = self.sim, self.cadence
+        k = sim.steps_done
+        if sim.plan.adaptive or c.t_end is not None or c.diagnostics_interval:
+            return k + 1
+        nxt = min(c.steps, (k // c.snapshot_every + 1) * c.snapshot_every,
+                  (k // c.diagnostics_every + 1) * c.diagnostics_every)
+        if render_every:
+            nxt = min(nxt, (k // render_every + 1) * render_every)
+        inject = self.opts.inject_nan
+        if inject and k < inject[0] <= nxt:
+            nxt = inject[0]
+        return nxt
+
+    def _progress(self) -> Progress:
+        c, sim = self.cadence, self.sim
+        if c.steps is not None:
+            return Progress(c.steps, sim.steps_done, self.quiet, self.log)
+        return Progress(round(c.t_end, 12), round(sim.time, 12), self.quiet, self.log,
+                        unit="s", integer=False)
 
     def execute(self, renderer=None) -> dict:
-        sim, scene = self.sim, self.scene
-        total = scene.time.steps
-        every = scene.output.every
-        diag_every = scene.output.diagnostics_every or every
+        sim, c = self.sim, self.cadence
         render_every = renderer.every if renderer is not None else 0
-        progress = Progress(total, sim.steps_done, self.quiet, self.log)
+        progress = self._progress()
         t_sim = 0.0
         t0 = time.perf_counter()
         try:
             if renderer is not None and sim.steps_done % render_every == 0:
                 renderer.frame(sim)
-            while sim.steps_done < total:
-                k = sim.steps_done
-                nxt = min(total, (k // every + 1) * every, (k // diag_every + 1) * diag_every)
-                if render_every:
-                    nxt = min(nxt, (k // render_every + 1) * render_every)
-                if self.opts.inject_nan and k < self.opts.inject_nan[0] <= nxt:
-                    nxt = self.opts.inject_nan[0]
+            while not self.finished():
+                k, t_before = sim.steps_done, sim.time
                 ts = time.perf_counter()
-                sim.step(nxt - k)
+                sim.step(self._next_stop(render_every) - k)
                 sim.finish()
                 t_sim += time.perf_counter() - ts
                 if self.opts.inject_nan and sim.steps_done == self.opts.inject_nan[0]:
                     self._inject_nan(self.opts.inject_nan[1])
-                progress.update(nxt - k)
-                at_snapshot = sim.steps_done % every == 0 or sim.steps_done == total
-                at_diag = sim.steps_done % diag_every == 0 or sim.steps_done == total
+                progress.update(sim.steps_done - k if c.steps is not None
+                                else sim.time - t_before)
+                end = self.finished()
+                at_snapshot = sim.steps_done % c.snapshot_every == 0 or end
+                at_diag = self.diagnostics_due() or end
                 if at_snapshot or at_diag:
                     arrays = sim.state()
-                    if at_snapshot:
-                        sim.check_finite(arrays)          # before writing: keep the last good one
-                        self.write_snapshot(arrays)
+                    sim.check_finite(arrays)          # before writing: keep the last good one
                     if at_diag:
-                        self.rows.append(self.diagnostics_row(arrays))
+                        self.rows.append(sim.plan.diagnostics(sim, arrays))
                         self.write_diagnostics()
+                    if at_snapshot:
+                        self.write_snapshot(arrays)
                 if renderer is not None and sim.steps_done % render_every == 0:
                     renderer.frame(sim)
         finally:
@@ -214,20 +234,22 @@ class Run:
         wall = time.perf_counter() - t0
         arrays = sim.state()
         sim.check_finite(arrays)
-        write_npz(self.out / "final.npz", arrays, step=sim.steps_done, time=sim.time)
-        return {"wall_s": wall, "simulate_s": t_sim}
+        extra = {"dt": sim.dt} if sim.plan.adaptive else {}
+        write_npz(self.out / "final.npz", arrays, step=sim.steps_done, time=sim.time, **extra)
+        files = self.family.write_results(self.out, self.rows, sim)
+        return {"wall_s": wall, "simulate_s": t_sim, "files": [str(f) for f in files]}
 
     def _inject_nan(self, index: int) -> None:
         arrays = self.sim.state()
         pos = arrays["position"]
         pos[index % len(pos), 0] = np.nan
-        self.sim.restore({k: v for k, v in arrays.items()}, self.sim.steps_done)
+        self.sim.restore(arrays, self.sim.steps_done, time=self.sim.time, dt=self.sim.dt)
 
 
 def run_json(run: Run, status: str, timings: dict | None, renderer=None) -> dict:
     sim = run.sim
-    info = {"status": status, "scene_file": run.scene.path, "scene": run.scene.to_dict(),
-            "options": dataclasses.asdict(run.opts),
+    info = {"status": status, "scene_file": run.scene.path, "family": run.scene.family,
+            "scene": run.scene.to_dict(), "options": dataclasses.asdict(run.opts),
             "backend": sim.backend_name, "precision": sim.precision, "particles": sim.n,
             "steps_done": sim.steps_done, "time": sim.time,
             "device": dataclasses.asdict(sim.device.info) if sim.device else None,
@@ -235,7 +257,8 @@ def run_json(run: Run, status: str, timings: dict | None, renderer=None) -> dict
     if timings:
         done = max(sim.steps_done - timings.get("first_step", 0), 0)
         info.update(wall_s=timings["wall_s"], simulate_s=timings["simulate_s"],
-                    steps_per_s=done / timings["simulate_s"] if timings["simulate_s"] > 0 else None)
+                    steps_per_s=done / timings["simulate_s"] if timings["simulate_s"] > 0 else None,
+                    files=timings.get("files", []))
     if renderer is not None:
         info["render"] = renderer.summary()
     return info
@@ -259,20 +282,19 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
     else:
         src = Path(scene_path)
         scene = apply_overrides(load_scene(src), opts)
-    # The pre-run dt check (streamsim/core/stability.py): an unstable step is refused (exit 2)
-    # with the dt to use, before anything is built or written; --allow-unstable warns instead.
-    for warning in check_scene_dt(scene, strict=not opts.allow_unstable):
+    family = family_of(scene)
+    # The pre-run dt check (the family's check_dt): an unstable step is refused (exit 2)
+    # with the dt to use, before anything is built or written; --allow-unstable warns.
+    for warning in family.check_dt(scene, strict=not opts.allow_unstable):
         log(f"warning: {warning}")
+    if opts.render or opts.video:
+        refusal = family.render_refusal(scene)
+        if refusal:
+            raise SceneError(f"{scene.path}: --render: {refusal}")
     if not resume:
         out.mkdir(parents=True, exist_ok=True)
-        from streamsim.run.outputs import atomic_write_text
-        atomic_write_text(out / "scene.toml", src.read_text())
+        atomic_write_text(out / "scene.toml", src.read_text(encoding="utf-8"))
     run = Run(scene, out, opts, quiet=quiet, log=log)
-    if scene.sph is not None:
-        from streamsim.families.sph.job import run_sph
-        if opts.render or opts.video:
-            raise SceneError(f"{scene.path}: --render: SPH scenes are not rendered yet")
-        return run_sph(run, resume, library_versions())
     run.build()
     renderer = None
     if opts.render or opts.video:     # before anything is written: a missing EGL leaves no debris

@@ -57,6 +57,7 @@ class Pass:
     writes_scratch: tuple[str, ...] = ()
     defines: dict = field(default_factory=dict)
     gather: bool = False           # reads other particles' data (N-body, SPH)
+    when: object = None            # a schedule (plan.Every): None runs every step
     kernel: cl.Kernel | None = field(default=None, repr=False)
 
     def build(self, context: cl.Context, precision: str) -> None:
@@ -98,8 +99,24 @@ class Pass:
             total += spec.nbytes(1, state.precision)
         return total
 
+    def runs(self, step: int) -> bool:
+        """Whether this pass runs in the step that starts after ``step`` steps."""
+        return self.when is None or self.when.runs(step)
+
+    def written_bytes(self, state, scratch: str) -> int:
+        """How much of scratch buffer ``scratch`` one launch writes (the stream-rule test
+        checks every byte of it); the whole buffer unless a pass says less."""
+        return state.scratch[scratch].size
+
     def describe(self) -> dict:
-        return {"pass": self.name, "defines": dict(self.defines), "reads": list(self.reads),
-                "writes": list(self.writes), "reads_constant": list(self.reads_constant),
-                "reads_scratch": list(self.reads_scratch),
-                "writes_scratch": list(self.writes_scratch), "gather": self.gather}
+        d = {"pass": self.name, "defines": dict(self.defines), "reads": list(self.reads),
+             "writes": list(self.writes), "reads_constant": list(self.reads_constant),
+             "reads_scratch": list(self.reads_scratch),
+             "writes_scratch": list(self.writes_scratch), "gather": self.gather}
+        if self.when is not None:
+            d["when"] = str(self.when)
+        return d
+
+    def describe_all(self) -> list[dict]:
+        """The kernels this entry of a plan launches (a composite, the grid sort, has several)."""
+        return [self.describe()]

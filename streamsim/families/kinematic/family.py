@@ -1,54 +1,100 @@
-"""The plan of a kinematic scene (a ``[kinematic]`` table): the seed scenes ``morph`` and ``wave``.
+"""The kinematic family (a ``[kinematic]`` table): the seed scenes ``morph`` and ``wave``.
 
 Nothing is integrated: each step one pass (``Morph`` or ``Wave``, see
-``streamsim/families/kinematic/passes.py`` and the banners of ``kernels/morph.cl`` /
-``kernels/wave.cl``) computes ``position`` and ``normal`` at t + dt from the
-read-only constant ``rest``. The state also has ``velocity``, a constant of
-zeros: the outputs (diagnostics, snapshots) expect one, and the motion is a
-function of time, not a velocity field.
+streamsim/families/kinematic/passes.py and the banners of
+kernels/kinematic/morph.cl and wave.cl) computes ``position`` and ``normal`` at
+t + dt from the read-only constant ``rest``. The state also has ``velocity``, a
+constant of zeros: the outputs (diagnostics, snapshots) expect one, and the
+motion is a function of time, not a velocity field.
 
-The ``[kinematic]`` table (validated here; an error names ``kinematic.<key>``):
-
-``type = "morph"``
-    particles on a tessellated square [-1, 1]^2 (z = 0) morph onto the unit
-    sphere (phi = (u - 1) pi, theta = v pi / 2) and back, blend = |mod(t, 2) - 1|.
-``type = "wave"``
-    a sheet (``center``, ``size``) through which a damped circular sine wave
-    runs out from ``source``: ``amplitude``, ``wavelength``, ``speed``, ``damping``.
-
-Both: ``resolution = [nu, nv]`` (default: a square grid of ``particles.count``,
-which must then be a perfect square) and ``colour_by`` (what the renderer
-colours by, default ``"position.z"``: the height; any attribute spec that
-``PackRender`` takes, e.g. ``"normal.z"``); ``[render] colour_by`` only knows
-``speed``/``age``/``none``, and speed and age mean nothing here, so this one is
-used unless ``[render]`` says ``"none"``.
-
-Importing this module registers the builder in ``streamsim.core.plan.PLAN_BUILDERS``.
+``[render] colour_by`` only knows ``speed``/``age``/``none``, and speed and age
+mean nothing here, so ``kinematic.colour_by`` (any attribute spec that
+``PackRender`` takes, e.g. ``"normal.z"``) is used unless ``[render]`` says
+``"none"``.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from streamsim.core.passes.base import StepUniforms
-from streamsim.core.plan import PLAN_BUILDERS, Plan
-from streamsim.core.scene import Scene
+from streamsim.core.plan import Plan
+from streamsim.core.schema import ge, gt, meta
 from streamsim.core.state import AttributeSpec
 from streamsim.errors import SceneError
+from streamsim.families.base import Family, Table
 from streamsim.families.kinematic import reference as kref
 from streamsim.families.kinematic.passes import ATTRIBUTES, Morph, Wave
-from streamsim.render.pack import PackRender
 
-TYPES = ("morph", "wave")
-COMMON = {"type", "resolution", "colour_by"}
-WAVE_DEFAULTS = dict(amplitude=0.05, wavelength=0.25, speed=0.5, damping=1.0)
-WAVE_KEYS = COMMON | set(WAVE_DEFAULTS) | {"source", "center", "size"}
-KNOWN = {"morph": COMMON, "wave": WAVE_KEYS}
 DEFAULT_COLOUR_BY = "position.z"
 
 # position, normal (ping-pong), rest and velocity (constants).
 KINEMATIC_ATTRIBUTES = list(ATTRIBUTES) + [AttributeSpec("velocity", 3, pingpong=False)]
+
+
+def _resolution(v):
+    if v == (0, 0):
+        return None
+    return None if all(x >= 2 for x in v) else f"must be [nu, nv], integers >= 2, got {list(v)}"
+
+
+_resolution.text = ">= 2 each, or [0, 0]"
+
+
+def _positive_pair(v):
+    return None if all(x > 0 for x in v) else f"every component must be > 0, got {list(v)}"
+
+
+_positive_pair.text = "> 0 each"
+
+
+def _colour_spec(v):
+    from streamsim.render.pack import PackRender
+    try:
+        PackRender.for_specs(KINEMATIC_ATTRIBUTES, colour_by=v)
+    except SceneError as exc:
+        return str(exc).split(": ", 1)[-1]
+    return None
+
+
+_colour_spec.text = "an attribute spec, e.g. position.z"
+
+
+@dataclass(frozen=True, kw_only=True)
+class MorphTable:
+    """Particles on a tessellated square [-1, 1]^2 (z = 0) morph onto the unit sphere
+    (phi = (u - 1) pi, theta = v pi / 2) and back, blend = |mod(t, 2) - 1|."""
+    type: str = meta("morph", doc="kinematic type")
+    resolution: tuple[int, int] = meta((0, 0), doc="rest grid [nu, nv]; [0, 0] = a square "
+                                       "grid of particles.count", check=_resolution)
+    colour_by: str = meta(DEFAULT_COLOUR_BY, doc="what the renderer colours by",
+                          check=_colour_spec)
+
+
+@dataclass(frozen=True, kw_only=True)
+class WaveTable:
+    """A sheet (``center``, ``size``) through which a damped circular sine wave runs out
+    from ``source``, displacing along +z."""
+    type: str = meta("wave", doc="kinematic type")
+    resolution: tuple[int, int] = meta((0, 0), doc="rest grid [nu, nv]; [0, 0] = a square "
+                                       "grid of particles.count", check=_resolution)
+    colour_by: str = meta(DEFAULT_COLOUR_BY, doc="what the renderer colours by",
+                          check=_colour_spec)
+    amplitude: float = meta(0.05, doc="wave amplitude", unit="m")
+    wavelength: float = meta(0.25, doc="wavelength", unit="m", check=gt(0.0))
+    speed: float = meta(0.5, doc="phase speed", unit="m/s", check=ge(0.0))
+    damping: float = meta(1.0, doc="amplitude decay rate with distance", unit="1/m",
+                          check=ge(0.0))
+    source: tuple[float, float] = meta((0.0, 0.0), doc="source point (x, y) on the sheet",
+                                       unit="m")
+    center: tuple[float, float, float] = meta((0.0, 0.0, 0.0), doc="sheet centre", unit="m")
+    size: tuple[float, float] = meta((2.0, 2.0), doc="sheet edge lengths (x, y)", unit="m",
+                                     check=_positive_pair)
+
+
+KINEMATIC_TYPES = {"morph": MorphTable, "wave": WaveTable}
 
 
 class MorphPass(Morph):
@@ -70,124 +116,95 @@ class WavePass(Wave):
         return {"position": position, "normal": normal}
 
 
-# --- validation -------------------------------------------------------------------
-def _number(table, key, default, check=None, what=""):
-    value = table.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SceneError(f"kinematic.{key}: must be a finite number, got {value!r}")
-    if check is not None and not check(value):
-        raise SceneError(f"kinematic.{key}: must be {what}, got {value!r}")
-    return float(value)
+def kinematic_table(scene) -> MorphTable | WaveTable:
+    return scene.tables["kinematic"]
 
 
-def _vector(table, key, default, size, positive=False):
-    value = table.get(key, default)
-    if (not isinstance(value, (list, tuple)) or len(value) != size
-            or any(isinstance(x, bool) or not isinstance(x, (int, float))
-                   or not math.isfinite(x) for x in value)):
-        raise SceneError(f"kinematic.{key}: must be an array of {size} finite numbers, "
-                         f"got {value!r}")
-    if positive and not all(x > 0 for x in value):
-        raise SceneError(f"kinematic.{key}: every component must be > 0, got {list(value)}")
-    return tuple(float(x) for x in value)
+def colour_by(scene) -> str:
+    """What the renderer colours a kinematic scene by."""
+    return kinematic_table(scene).colour_by
 
 
-def _resolution(table, count: int) -> tuple[int, int]:
-    res = table.get("resolution")
-    if res is None:
-        side = math.isqrt(count)
-        if count < 4 or side * side != count:
-            raise SceneError(f"kinematic.resolution: particles.count = {count} is not a square "
-                             f"of at least 2 x 2; give resolution = [nu, nv]")
-        return side, side
-    if (not isinstance(res, list) or len(res) != 2
-            or not all(isinstance(x, int) and not isinstance(x, bool) and x >= 2 for x in res)):
-        raise SceneError(f"kinematic.resolution: must be [nu, nv], integers >= 2, got {res!r}")
-    if count and res[0] * res[1] != count:
-        raise SceneError(f"kinematic.resolution: {res[0]} x {res[1]} = {res[0] * res[1]} "
-                         f"particles, but particles.count = {count}")
-    return res[0], res[1]
+def resolution(scene) -> tuple[int, int]:
+    k = kinematic_table(scene)
+    if k.resolution != (0, 0):
+        return k.resolution
+    side = math.isqrt(scene.particles.count)
+    return side, side
 
 
-def colour_by(scene: Scene) -> str:
-    """What the renderer colours a kinematic scene by (validated by ``kinematic_plan``)."""
-    return scene.kinematic.get("colour_by", DEFAULT_COLOUR_BY)
+def wave_parameters(k: WaveTable) -> dict:
+    return {"amplitude": k.amplitude, "wavelength": k.wavelength, "speed": k.speed,
+            "damping": k.damping, "source": k.source}
 
 
-def parse_kinematic(scene: Scene) -> dict:
-    """The validated ``[kinematic]`` table: type, resolution, rest grid, pass parameters."""
-    table = scene.kinematic
-    kind = table.get("type")
-    if kind not in TYPES:
-        raise SceneError(f"kinematic.type: must be one of {', '.join(TYPES)}; got {kind!r}")
-    unknown = sorted(set(table) - KNOWN[kind])
-    if unknown:
-        raise SceneError(f"kinematic.{unknown[0]}: unknown key for type = {kind!r}; "
-                         f"known: {', '.join(sorted(KNOWN[kind]))}")
-    if scene.forces or scene.emitter is not None:
-        raise SceneError("kinematic: a kinematic scene moves by formula; it takes no "
-                         "[[forces]] or [emitter]")
-    cb = table.get("colour_by", DEFAULT_COLOUR_BY)
-    if not isinstance(cb, str):
-        raise SceneError(f"kinematic.colour_by: must be a string, got {cb!r}")
-    try:
-        PackRender.for_specs(KINEMATIC_ATTRIBUTES, colour_by=cb)
-    except SceneError as exc:
-        raise SceneError(f"kinematic.colour_by: {str(exc).split(': ', 1)[-1]}") from None
-    nu, nv = _resolution(table, scene.particles.count)
-    out = {"type": kind, "resolution": (nu, nv)}
-    if kind == "morph":
-        out["rest"] = kref.square_grid(nu, nv)
-        out["pass"] = {}
-        return out
-    params = {"amplitude": _number(table, "amplitude", WAVE_DEFAULTS["amplitude"]),
-              "wavelength": _number(table, "wavelength", WAVE_DEFAULTS["wavelength"],
-                                    lambda x: x > 0, "> 0"),
-              "speed": _number(table, "speed", WAVE_DEFAULTS["speed"], lambda x: x >= 0, ">= 0"),
-              "damping": _number(table, "damping", WAVE_DEFAULTS["damping"],
-                                 lambda x: x >= 0, ">= 0"),
-              "source": _vector(table, "source", (0.0, 0.0), 2)}
-    center = np.asarray(_vector(table, "center", (0.0, 0.0, 0.0), 3))
-    size = np.asarray(_vector(table, "size", (2.0, 2.0), 2, positive=True))
+def rest_grid(scene) -> np.ndarray:
+    k = kinematic_table(scene)
+    nu, nv = resolution(scene)
     rest = kref.square_grid(nu, nv)
-    rest[:, :2] *= size / 2.0
-    out["rest"] = rest + center
-    out["pass"] = params
-    return out
+    if isinstance(k, WaveTable):
+        rest[:, :2] *= np.asarray(k.size) / 2.0
+        rest = rest + np.asarray(k.center)
+    return rest
 
 
-# --- the builder ---------------------------------------------------------------------
-def kinematic_plan(scene: Scene, precision: str) -> Plan | None:
-    """The plan of a scene with a ``[kinematic]`` table; None for any other scene."""
-    if scene.kinematic is None:
-        return None
-    try:
-        k = parse_kinematic(scene)
-    except SceneError as exc:             # name the file, as scene_from_dict's errors do
-        raise SceneError(f"{scene.path}: {exc}" if scene.path else str(exc)) from None
-    if k["type"] == "morph":
-        step = MorphPass()
-        note = ("morph: position and normal are a formula of t (square -> unit sphere, "
-                "blend = |mod(t, 2) - 1|); nothing is integrated")
-    else:
-        step = WavePass(**k["pass"])
-        note = ("wave: position and normal are a formula of t (a damped circular sine wave "
-                "from the source); nothing is integrated")
-    rest = k["rest"]
+class Kinematic(Family):
+    name = "kinematic"
+    marker = "kinematic"
+    tables = (Table("kinematic", KINEMATIC_TYPES, required=True,
+                    doc="Motion given by a formula of t; `type` selects it."),)
+    generic_tables = frozenset({"particles", "time", "output", "render"})
+    doc = "docs/RENDERING.md"
 
-    def initial_state() -> dict:
-        if k["type"] == "morph":
-            position, normal = kref.morph(rest, 0.0)
+    def refuses(self, table: str) -> str:
+        return ("a kinematic scene moves by formula; it takes no [[forces]], [[boundaries]] "
+                "or [emitter]")
+
+    def validate(self, scene) -> None:
+        k = kinematic_table(scene)
+        count = scene.particles.count
+        if k.resolution == (0, 0):
+            side = math.isqrt(count)
+            if count < 4 or side * side != count:
+                raise SceneError(f"kinematic.resolution: particles.count = {count} is not a "
+                                 "square of at least 2 x 2; give resolution = [nu, nv]")
+        elif count and k.resolution[0] * k.resolution[1] != count:
+            nu, nv = k.resolution
+            raise SceneError(f"kinematic.resolution: {nu} x {nv} = {nu * nv} particles, but "
+                             f"particles.count = {count}")
+
+    def render_colour_by(self, scene, requested: str) -> str:
+        # speed and age mean nothing here: the table's colour_by unless [render] says none
+        return requested if requested == "none" else colour_by(scene)
+
+    def render_up(self, scene):
+        return (0.0, 0.0, 1.0)                 # the sheets lie in the xy-plane
+
+    def plan(self, scene, precision: str) -> Plan:
+        k = kinematic_table(scene)
+        if isinstance(k, MorphTable):
+            step = MorphPass()
+            note = ("morph: position and normal are a formula of t (square -> unit sphere, "
+                    "blend = |mod(t, 2) - 1|); nothing is integrated")
         else:
-            position, normal = kref.wave(rest, 0.0, **k["pass"])
-        return {"position": position, "normal": normal, "rest": rest.copy(),
-                "velocity": np.zeros_like(rest)}
+            step = WavePass(**wave_parameters(k))
+            note = ("wave: position and normal are a formula of t (a damped circular sine "
+                    "wave from the source); nothing is integrated")
+        nu, nv = resolution(scene)
 
-    nu, nv = k["resolution"]
-    notes = [note, f"rest grid {nu} x {nv}; velocity is a constant of zeros (not tracked)"]
-    return Plan(scene, precision, list(KINEMATIC_ATTRIBUTES), [step], notes,
-                initial_state=initial_state)
+        def initial_state() -> dict:
+            rest = rest_grid(scene)
+            if isinstance(k, MorphTable):
+                position, normal = kref.morph(rest, 0.0)
+            else:
+                position, normal = kref.wave(rest, 0.0, **wave_parameters(k))
+            return {"position": position, "normal": normal, "rest": rest,
+                    "velocity": np.zeros_like(rest)}
+
+        notes = [note, f"rest grid {nu} x {nv}; velocity is a constant of zeros (not tracked)"]
+        return Plan(scene, precision, nu * nv, list(KINEMATIC_ATTRIBUTES), [step], notes,
+                    family=self.name, integrator="none (kinematic)", dt=scene.time.dt,
+                    initial_state=initial_state)
 
 
-if kinematic_plan not in PLAN_BUILDERS:
-    PLAN_BUILDERS.append(kinematic_plan)
+KINEMATIC = Kinematic()

@@ -1,4 +1,4 @@
-"""The N-body physics family: scenes with an ``[nbody]`` table.
+"""The N-body physics family: scenes with an ``[nbody]`` table (docs/NBODY.md).
 
 The plan: the all-pairs gather ``nbody_accelerate`` (streamsim/families/nbody/passes.py)
 feeds the integrator's kick/drift or Runge-Kutta stage passes
@@ -14,19 +14,30 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from streamsim.core.diagnostics import BASE_COLUMNS
+from streamsim.core.initial import file_has_masses, initial_state, particle_count
 from streamsim.core.integrators import get_integrator
-from streamsim.core.params import local_physics
 from streamsim.core.passes.gather import RK_ATTRIBUTES, gather_passes
 from streamsim.core.passes.local import LocalPass
-from streamsim.core.plan import PLAN_BUILDERS, Plan, local_attributes
-from streamsim.core.scene import Scene
-from streamsim.core.schema import between, ge, gt, meta, parse
+from streamsim.core.plan import Plan, base_rows
+from streamsim.core.schema import between, ge, gt, meta
+from streamsim.core.stability import check_scene_dt
 from streamsim.core.state import AttributeSpec
 from streamsim.errors import SceneError
+from streamsim.families.base import Family, Table
 from streamsim.families.nbody import reference
 from streamsim.families.nbody.passes import NBodyAccelerate, nbody_diagnostics
+from streamsim.families.particles.family import local_attributes, local_defines
 
 HENON_PLUMMER_SCALE = 3 * math.pi / 16    # Plummer scale radius in Henon units (G = M = 1, E = -1/4)
+
+
+@dataclass(frozen=True, kw_only=True)
+class NBody:
+    """Direct-summation self-gravity between all particles."""
+    G: float = meta(1.0, doc="gravitational constant", unit="m^3/(kg s^2)", check=gt(0.0))
+    softening: float = meta(0.01, doc="Plummer softening length eps", unit="m", check=ge(0.0))
+    compensated: bool = meta(False, doc="Kahan-compensated accumulation of the force sum")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -72,24 +83,34 @@ def kepler_state(g: Kepler, G: float) -> dict:
     return {"position": x, "velocity": v, "mass": np.array([g.m1, g.m2])}
 
 
-def generate(scene: Scene) -> tuple[dict, bool]:
-    """(initial arrays, per-body masses?) for an N-body scene."""
-    raw = dict(scene.generator)
-    kind = raw.get("type")
-    if kind not in GENERATORS:
-        raise SceneError(f"{scene.path}: generator.type: must be one of "
-                         f"{', '.join(GENERATORS)}; got {kind!r}")
-    try:
-        g = parse(GENERATORS[kind], raw, "generator")
-    except SceneError as exc:
-        raise SceneError(f"{scene.path}: {exc}") from None
-    G = scene.nbody.G
-    if kind == "kepler":
-        return kepler_state(g, G), True
+def nbody_table(scene) -> NBody:
+    return scene.tables["nbody"]
+
+
+def generator_table(scene):
+    """The scene's ``[generator]`` (Kepler, Plummer or Galaxies), or None."""
+    return scene.tables.get("generator")
+
+
+def body_count(scene) -> int:
+    g = generator_table(scene)
+    return 2 if isinstance(g, Kepler) else particle_count(scene)
+
+
+def generate(scene) -> dict:
+    """The initial arrays of an N-body scene: position, velocity and either the per-body
+    ``mass`` or ``mass_each``, one mass for all (float64)."""
+    g = generator_table(scene)
+    G = nbody_table(scene).G
+    if g is None:
+        initial = initial_state(scene)
+        if "mass" not in initial:
+            initial["mass_each"] = scene.particles.mass
+        return initial
+    if isinstance(g, Kepler):
+        return kepler_state(g, G)
     n = scene.particles.count
-    if n < 2:
-        raise SceneError(f"{scene.path}: particles.count: an N-body {kind} needs >= 2 bodies")
-    if kind == "plummer":
+    if isinstance(g, Plummer):
         x, v = reference.plummer(n, seed=scene.seed, scale=g.scale, G=G, total_mass=g.total_mass)
     else:
         half = n // 2
@@ -101,70 +122,142 @@ def generate(scene: Scene) -> tuple[dict, bool]:
         push = np.array([g.speed, 0.0, 0.0])
         x = np.concatenate([xa - offset, xb + offset])
         v = np.concatenate([va + push, vb - push])
-    total = g.total_mass
-    return {"position": x, "velocity": v, "mass_each": total / n}, False
+    return {"position": x, "velocity": v, "mass_each": g.total_mass / n}
 
 
-def nbody_plan(scene: Scene, precision: str) -> Plan | None:
-    if scene.nbody is None:
-        return None
-    if scene.emitter is not None:
-        raise SceneError(f"{scene.path}: emitter: an N-body scene cannot have an emitter")
-    integrator = get_integrator(scene.integrator)
-    if scene.generator is not None:
-        initial, per_body = generate(scene)
-    else:
-        from streamsim.core.initial import initial_state
-        initial = initial_state(scene)
-        per_body = "mass" in initial
+def per_body_masses(scene) -> bool:
+    """Whether bodies carry their own masses (the constant attribute ``mass``)."""
+    g = generator_table(scene)
+    return isinstance(g, Kepler) or (g is None and file_has_masses(scene))
+
+
+DIAGNOSTIC_COLUMNS = ("potential_energy", "total_energy", "angular_momentum_x",
+                      "angular_momentum_y", "angular_momentum_z", "centre_of_mass_x",
+                      "centre_of_mass_y", "centre_of_mass_z")
+
+
+class NBodyFamily(Family):
+    name = "nbody"
+    marker = "nbody"
+    tables = (Table("nbody", NBody, required=True, doc=NBody.__doc__),
+              Table("generator", GENERATORS,
+                    doc="Setup recipe of the initial bodies (`type` selects it); without one "
+                        "the bodies come from the [particles] layout."))
+    generic_tables = frozenset({"particles", "time", "output", "render", "forces", "boundaries"})
+    doc = "docs/NBODY.md"
+
+    def refuses(self, table: str) -> str:
+        if table == "emitter":
+            return "an N-body scene cannot have an emitter"
+        return super().refuses(table)
+
+    def validate(self, scene) -> None:
+        g = generator_table(scene)
+        p = scene.particles
+        if isinstance(g, (Plummer, Galaxies)) and p.count < 2:
+            raise SceneError(f"particles.count: an N-body {g.type} needs >= 2 bodies, "
+                             f"got {p.count}")
+        if g is None and p.layout != "file" and p.count == 0:
+            raise SceneError("particles.count: must be >= 1")
+
+    def plan(self, scene, precision: str) -> Plan:
+        integrator = get_integrator(scene.integrator)
+        n = body_count(scene)
+        per_body = per_body_masses(scene)
+        mass_each = None
+        g = generator_table(scene)
         if not per_body:
-            initial["mass_each"] = scene.particles.mass
-    mass_each = initial.pop("mass_each", 1.0)
-    if scene.compensated:
-        initial["carry"] = np.zeros_like(initial["position"])
-    n = initial["position"].shape[0]
+            mass_each = g.total_mass / n if g is not None else scene.particles.mass
+        defines, params, has_boundaries = local_defines(scene, integrator)
+        attributes = local_attributes(scene)
+        if per_body:
+            attributes.append(AttributeSpec("mass", pingpong=False))
+        if integrator.family == "rk":
+            attributes += [AttributeSpec(a, 3) for a in RK_ATTRIBUTES]
+        nb = nbody_table(scene)
+        common = dict(G=nb.G, eps=nb.softening, mass=1.0 if per_body else mass_each,
+                      per_body_mass=per_body, compensated=nb.compensated)
+        gather = NBodyAccelerate(**common)
+        gather_at_stage = _StageGather(**common)
+        collide = None
+        if has_boundaries:
+            collide = LocalPass("collide", reads=("position", "velocity"),
+                                writes=("position", "velocity"), defines=dict(defines),
+                                params=params, integrator=integrator)
+        prologue, passes = gather_passes(integrator, gather, gather_at_stage, defines, params,
+                                         scene.compensated, collide)
 
-    lp = local_physics(scene, integrator)
-    defines = dict(lp.defines, **integrator.defines())
-    if scene.compensated:
-        defines["COMPENSATED"] = None
-    params = lp.array("float64")
-    attributes = local_attributes(scene)
-    if per_body:
-        attributes.append(AttributeSpec("mass", pingpong=False))
-    if integrator.family == "rk":
-        attributes += [AttributeSpec(a, 3) for a in RK_ATTRIBUTES]
-        for a in RK_ATTRIBUTES:
-            initial[a] = np.zeros((n, 3))
-    nb = scene.nbody
-    common = dict(G=nb.G, eps=nb.softening, mass=1.0 if per_body else mass_each,
-                  per_body_mass=per_body, compensated=nb.compensated)
-    gather = NBodyAccelerate(**common)
-    gather_at_stage = _StageGather(**common)
-    collide = None
-    if lp.has_boundaries:
-        collide = LocalPass("collide", reads=("position", "velocity"),
-                            writes=("position", "velocity"), defines=dict(defines), params=params,
-                            integrator=integrator)
-    prologue, passes = gather_passes(integrator, gather, gather_at_stage, defines, params,
-                                     scene.compensated, collide)
+        def initial() -> dict:
+            arrays = generate(scene)
+            arrays.pop("mass_each", None)
+            if scene.compensated:
+                arrays["carry"] = np.zeros_like(arrays["position"])
+            if integrator.family == "rk":
+                for a in RK_ATTRIBUTES:
+                    arrays[a] = np.zeros((n, 3))
+            return arrays
 
-    def diagnostics(sim, arrays):
-        mass = None if per_body else mass_each
-        if sim.backend_name == "opencl":
-            return nbody_diagnostics(sim.backend.state, nb.G, nb.softening, mass)
-        m = arrays["mass"] if per_body else mass_each
-        return reference.diagnostics(arrays["position"], arrays["velocity"], nb.G, nb.softening, m)
-    diagnostics.columns = ("potential_energy", "total_energy", "angular_momentum_x",
-                           "angular_momentum_y", "angular_momentum_z", "centre_of_mass_x",
-                           "centre_of_mass_y", "centre_of_mass_z")
+        def diagnostics(sim, arrays) -> dict:
+            row = base_rows(sim, arrays)
+            if sim.device_state is not None:
+                row.update(nbody_diagnostics(sim.device_state, nb.G, nb.softening, mass_each))
+            else:
+                m = arrays["mass"] if per_body else mass_each
+                row.update(reference.diagnostics(arrays["position"], arrays["velocity"], nb.G,
+                                                 nb.softening, m))
+            return row
 
-    plan = Plan(scene, precision, attributes, passes, prologue=prologue,
-                notes=[f"all-pairs gather: {integrator.force_evaluations} per step "
-                       f"({n * n} pair interactions each)"],
-                extra_diagnostics=diagnostics, initial_state=lambda: dict(initial),
-                mass_each=None if per_body else mass_each)
-    return plan
+        return Plan(scene, precision, n, attributes, passes, prologue=prologue,
+                    notes=[f"all-pairs gather: {integrator.force_evaluations} per step "
+                           f"({n * n} pair interactions each)"],
+                    family=self.name, integrator=scene.integrator, dt=scene.time.dt,
+                    initial_state=initial, diagnostics=diagnostics,
+                    diagnostic_columns=list(BASE_COLUMNS) + list(DIAGNOSTIC_COLUMNS),
+                    mass_each=mass_each)
+
+    def check_dt(self, scene, strict: bool = True) -> list[str]:
+        """Stability of a bound pair through each other's softened core, the softening
+        crossing time, and for a Kepler pair its pericentre frequency
+        (streamsim/core/stability.py's module docstring)."""
+        nb = nbody_table(scene)
+        g = generator_table(scene)
+        total, pair, radius = _masses(scene)
+        terms, warnings, nbody = [], [], None
+        if isinstance(g, Kepler):
+            # the closest approach is known: the pericentre frequency stands in for the core
+            rp = g.a * (1.0 - g.e)
+            wp = math.sqrt(nb.G * total / rp ** 3)
+            terms.append((wp, f"Kepler pericentre sqrt(G M / r_p^3) = {wp:.4g}"))
+        if nb.softening > 0 or not isinstance(g, Kepler):
+            # stability: a bound pair passing through each other's softened core
+            # oscillates at sqrt(G (m_i + m_j) / eps^3)
+            nbody = {"eps": nb.softening, "G": nb.G, "mass": pair}
+        if nb.softening > 0 and radius:
+            # accuracy: the softening crossing time at the system's speed sqrt(G M / R)
+            crossing = nb.softening / math.sqrt(nb.G * total / radius)
+            if scene.time.dt > crossing:
+                warnings.append(f"time.dt = {scene.time.dt:g} exceeds the softening crossing "
+                                f"time eps / sqrt(G M / R) = {crossing:.3g} (M = {total:g}, "
+                                f"R = {radius:.3g}): a particle moves more than eps per step")
+        return check_scene_dt(scene, strict, omega_terms=terms, nbody=nbody, warnings=warnings)
+
+
+def _masses(scene) -> tuple[float, float, float | None]:
+    """(total mass, largest pair mass m_i + m_j, system radius or None) of an N-body scene,
+    from its generator or its particle layout (a file layout's own masses are not read:
+    count x particles.mass stands in for them)."""
+    g = generator_table(scene)
+    p = scene.particles
+    if isinstance(g, Kepler):
+        return g.m1 + g.m2, g.m1 + g.m2, g.a
+    if g is not None:
+        return g.total_mass, 2 * g.total_mass / max(p.count, 2), g.scale
+    radius = None
+    if p.layout in ("random_sphere", "disc"):
+        radius = p.radius
+    elif p.layout in ("random_box", "lattice"):
+        radius = 0.5 * math.dist(p.min, p.max)
+    return p.count * p.mass, 2 * p.mass, radius or None
 
 
 class _StageGather(NBodyAccelerate):
@@ -182,4 +275,5 @@ class _StageGather(NBodyAccelerate):
         return super().reference(dict(arrays, position=arrays["stage_position"]), scratch, uniforms)
 
 
-PLAN_BUILDERS.append(nbody_plan)
+
+NBODY = NBodyFamily()

@@ -1,6 +1,6 @@
 """The SPH passes: one kernel each, with declared reads and writes (passes/base.py).
 
-Per step (SPHSimulation.step), after the neighbour grid has sorted the state:
+Per step (the plan of streamsim/families/sph/family.py), after the grid sort:
 
   sph_density    (every shepard_every steps) Shepard density re-initialisation, gather
   sph_pack       structure-of-arrays copy + p/rho^2, stream -> scratch
@@ -8,7 +8,10 @@ Per step (SPHSimulation.step), after the neighbour grid has sorted the state:
   sph_timestep   min of the per-particle dt limits, twice (n -> partials -> 1)
   sph_integrate  Verlet (every verlet_euler_every steps: Euler), stream
 
-Each needs the parameter table (a constant buffer) and, for gathers, the grid.
+Each needs the parameter table (a constant buffer) and, for gathers, the grid: both
+are the plan's device resources (``res``, an ``SPHDevice``), made when the backend is
+built. Arguments that change from step to step (the permutation a pass reads
+through, Euler or Verlet, the previous dt) are functions of the step's uniforms.
 """
 from __future__ import annotations
 
@@ -23,10 +26,17 @@ u32 = np.uint32
 
 @dataclass
 class SPHPass(Pass):
-    """Common fields: the parameter table buffer, fluid count and (gathers) the grid."""
-    table: object = field(default=None, repr=False)
+    """Common fields: the device resources (parameter table, grid) and the fluid count."""
+    res: object = field(default=None, repr=False)
     n_fluid: int = 0
-    grid: object = field(default=None, repr=False)
+
+    @property
+    def table(self):
+        return self.res.table
+
+    @property
+    def grid(self):
+        return self.res.grid
 
     def grid_args(self) -> list:
         return self.grid.arguments()
@@ -62,7 +72,6 @@ class SPHPack(SPHPass):
     reads: tuple = ("position", "velocity", "density", "id")
     writes_scratch: tuple = ("sph_soa", "sorted_id")
     dim: int = 2
-    perm: object = field(default=None, repr=False)
 
     def work_items(self, state) -> int:
         return soa_layout(state.n, self.dim)[0]
@@ -70,7 +79,8 @@ class SPHPack(SPHPass):
     def arguments(self, state, uniforms: StepUniforms) -> list:
         stride, nf = soa_layout(state.n, self.dim)
         real = np.dtype(self.real).itemsize
-        return [u32(state.n), u32(stride), self.table, self.perm, state.src("position"),
+        return [u32(state.n), u32(stride), self.table, self.res.permutation(uniforms.step),
+                state.src("position"),
                 state.src("velocity"), state.src("density"), state.src("id"),
                 state.scratch_buffer("sph_soa", real * stride * nf),
                 state.scratch_buffer("sorted_id", 4 * state.n)]
@@ -108,11 +118,19 @@ class SPHTimestep(SPHPass):
     chunk: int = 4096
     stage: int = 0
 
+    def __post_init__(self):
+        if self.stage == 1:
+            self.reads_scratch, self.writes_scratch = ("dt_partial",), ("dt",)
+
     def partials(self, n: int) -> int:
         return max(1, -(-n // self.chunk))
 
     def work_items(self, state) -> int:
         return self.partials(state.n) if self.stage == 0 else 1
+
+    def written_bytes(self, state, scratch: str) -> int:
+        real = np.dtype(self.real).itemsize
+        return (self.partials(state.n) if self.stage == 0 else 1) * real
 
     def arguments(self, state, uniforms: StepUniforms) -> list:
         real = np.dtype(self.real).itemsize
@@ -135,17 +153,17 @@ class SPHIntegrate(SPHPass):
     reads: tuple = ("position", "velocity", "density", "id", "velocity_prev", "density_prev")
     writes: tuple = ("position", "velocity", "density", "id", "velocity_prev", "density_prev")
     reads_scratch: tuple = ("dt", "accel", "drho")
-    dt_prev: float = 0.0
-    euler: bool = True
-    perm: object = field(default=None, repr=False)
+    euler_every: int = 40
 
     def arguments(self, state, uniforms: StepUniforms) -> list:
         real = np.dtype(self.real).itemsize
         n = state.n
         src = [state.src(a) for a in self.reads]
         src.insert(self.reads.index("velocity_prev"), self.grid.permutation)
+        euler = uniforms.step % self.euler_every == 0
         return ([u32(n), u32(self.n_fluid), self.table, state.scratch_buffer("dt", real),
-                 self.real(self.dt_prev), u32(1 if self.euler else 0), self.perm]
+                 self.real(uniforms.dt), u32(1 if euler else 0),
+                 self.res.permutation(uniforms.step)]
                 + src
                 + [state.scratch_buffer("accel", 3 * real * n),
                    state.scratch_buffer("drho", real * n)]

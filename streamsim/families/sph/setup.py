@@ -40,16 +40,42 @@ def _cells(length: float, dx: float) -> int:
     return max(1, int(round(length / dx)))
 
 
-def build_particles(config: SPHConfig, params: SPHParameters | None = None) -> SceneParticles:
-    """The fluid block and the walls of ``config`` (kind dambreak or tank)."""
+def lattice_cells(config: SPHConfig) -> tuple[list[int], list[int]]:
+    """(tank, fluid): cells of dx per axis of the tank interior and of the fluid block."""
     c = config
-    p = params or SPHParameters.from_config(c)
-    d, dx, layers = c.dim, c.dx, c.boundary_layers
+    d, dx = c.dim, c.dx
     tank = [_cells(c.tank_size[k], dx) for k in range(d)]
     if c.kind == "tank":   # the fluid fills the tank's length (and depth)
         fluid = [tank[0], _cells(c.fluid_size[1], dx)] + ([tank[2]] if d == 3 else [])
     else:
         fluid = [min(_cells(c.fluid_size[k], dx), tank[k]) for k in range(d)]
+    return tank, fluid
+
+
+def particle_counts(config: SPHConfig) -> tuple[int, int]:
+    """(fluid, total) particle counts of ``config``, counted without building them: the
+    fluid lattice, and the wall lattice ``boundary_layers`` deep around the tank's floor
+    and sides (open top), as ``build_particles`` lays them."""
+    tank, fluid = lattice_cells(config)
+    layers = config.boundary_layers
+    box = [m + 2 * layers for m in tank]
+    box[1] = tank[1] + layers
+    return math.prod(fluid), math.prod(fluid) + math.prod(box) - math.prod(tank)
+
+
+def tank_box(config: SPHConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The inner tank box (lo, hi), snapped to whole cells; walls lie outside it."""
+    tank, _ = lattice_cells(config)
+    d = config.dim
+    return np.zeros(3), np.array([t * config.dx for t in tank] + [0.0] * (3 - d))
+
+
+def build_particles(config: SPHConfig, params: SPHParameters | None = None) -> SceneParticles:
+    """The fluid block and the walls of ``config`` (kind dambreak or tank)."""
+    c = config
+    p = params or SPHParameters.from_config(c)
+    d, dx, layers = c.dim, c.dx, c.boundary_layers
+    tank, fluid = lattice_cells(c)
     height = fluid[1] * dx
     g = math.sqrt(sum(v * v for v in c.gravity))
 
@@ -79,18 +105,18 @@ def build_particles(config: SPHConfig, params: SPHParameters | None = None) -> S
         beside &= wall[:, k] < reach
     depth[len(grid):] = np.where(beside, np.maximum(height - wall[:, 1], 0.0), 0.0)
     rho = p.density_for_pressure(p.rho0 * g * depth)
-    return SceneParticles(position=pos, density=rho, n_fluid=len(grid),
-                          tank_lo=np.zeros(3),
-                          tank_hi=np.array([t * dx for t in tank] + [0.0] * (3 - d)),
-                          counts=tuple(fluid))
+    lo, hi = tank_box(c)
+    return SceneParticles(position=pos, density=rho, n_fluid=len(grid), tank_lo=lo,
+                          tank_hi=hi, counts=tuple(fluid))
 
 
-def grid_box(config: SPHConfig, scene: SceneParticles) -> tuple[np.ndarray, np.ndarray]:
+def grid_box(config: SPHConfig) -> tuple[np.ndarray, np.ndarray]:
     """The neighbour grid's box: the tank with its walls, plus headroom above."""
     pad = config.boundary_layers * config.dx
-    lo = scene.tank_lo - pad
-    hi = scene.tank_hi + pad
-    hi[1] = scene.tank_hi[1] * (1.0 + config.grid_headroom)
+    tank_lo, tank_hi = tank_box(config)
+    lo = tank_lo - pad
+    hi = tank_hi + pad
+    hi[1] = tank_hi[1] * (1.0 + config.grid_headroom)
     if config.dim == 2:
         lo[2] = hi[2] = 0.0
     return lo, hi

@@ -1,0 +1,75 @@
+"""Independent particles: emitters, local forces, boundaries (fountain, box, swirl).
+
+The plan: emit -> integrate (local forces, streamsim/core/params.py) ->
+collide, fused into the one kernel ``advance`` unless the scene says
+``fuse = false`` (bit-identical either way). Attributes exist only when used:
+``carry`` with ``compensated = true``; ``age``, ``lifetime``, ``births`` with
+an emitter. Initial states come from the particle layouts
+(streamsim/core/initial.py).
+"""
+from __future__ import annotations
+
+from streamsim.core.initial import initial_state, particle_count
+from streamsim.core.integrators import get_integrator
+from streamsim.core.params import local_physics
+from streamsim.core.passes.local import make_local_passes
+from streamsim.core.plan import Plan
+from streamsim.core.stability import check_scene_dt
+from streamsim.core.state import AttributeSpec
+from streamsim.errors import SceneError
+from streamsim.families.base import Family
+
+LANES_NOTE = ("per-particle passes run LANES particles per work-item: 16 (float32) or 8 "
+              "(float64) on a CPU device, 1 on a GPU (kernels/core/lanes.h); same results")
+
+
+def local_attributes(scene) -> list[AttributeSpec]:
+    specs = [AttributeSpec("position", 3), AttributeSpec("velocity", 3)]
+    if scene.compensated:
+        specs.append(AttributeSpec("carry", 3))
+    if scene.emitter is not None:
+        specs += [AttributeSpec("age"), AttributeSpec("lifetime"),
+                  AttributeSpec("births", kind="uint32")]
+    return specs
+
+
+def local_defines(scene, integrator):
+    """(defines, P array, has boundaries) of the scene's local forces and boundaries."""
+    lp = local_physics(scene, integrator)
+    defines = dict(lp.defines, **integrator.defines())
+    if scene.compensated:
+        defines["COMPENSATED"] = None
+    return defines, lp.array("float64"), lp.has_boundaries
+
+
+class Particles(Family):
+    name = "particles"
+    generic_tables = frozenset({"particles", "time", "output", "emitter", "render", "forces",
+                                "boundaries"})
+    doc = "docs/ARCHITECTURE.md"
+
+    def validate(self, scene) -> None:
+        p = scene.particles
+        if p.layout != "file" and p.count == 0:
+            raise SceneError("particles.count: must be >= 1")
+
+    def plan(self, scene, precision: str) -> Plan:
+        integrator = get_integrator(scene.integrator)
+        defines, params, has_boundaries = local_defines(scene, integrator)
+        attributes = local_attributes(scene)
+        passes = make_local_passes([a.name for a in attributes], defines, params, scene.seed,
+                                   scene.fuse, scene.emitter is not None, has_boundaries,
+                                   integrator)
+        notes = []
+        if scene.fuse and len(passes) == 1:
+            notes.append("emit, integrate and collide fused into one pass (advance)")
+        notes.append(LANES_NOTE)
+        return Plan(scene, precision, particle_count(scene), attributes, passes, notes,
+                    family=self.name, integrator=scene.integrator, dt=scene.time.dt,
+                    initial_state=lambda: initial_state(scene))
+
+    def check_dt(self, scene, strict: bool = True) -> list[str]:
+        return check_scene_dt(scene, strict)
+
+
+PARTICLES = Particles()
