@@ -3,6 +3,7 @@ ODE residuals by central differences, conservation laws, periods, limits, and an
 adaptive high-order ODE solver (scipy's DOP853) at tight tolerance."""
 import numpy as np
 import pytest
+from helpers import rel
 from scipy.integrate import solve_ivp
 
 from streamsim.core.analytic import (
@@ -21,8 +22,6 @@ from streamsim.core.analytic import (
 EPS = np.finfo(np.float64).eps
 
 
-def rel(got, want):
-    return np.linalg.norm(np.asarray(got) - want) / np.linalg.norm(want)
 
 
 # --- harmonic oscillator --------------------------------------------------------
@@ -104,8 +103,8 @@ def test_kepler_pericentre_apocentre_and_period():
     now = kepler_orbit(t, M1, M2, A, ECC, G)
     # Mean anomalies up to 16 pi carry ~1e-14 absolute error; positions scale with it,
     # amplified at most by dE/dM = 1/(1 - e) = 2.
-    assert rel(later.r, now.r) < 1e-12
-    assert rel(later.v, now.v) < 1e-12
+    assert rel(later.r, now.r, 1e-12)
+    assert rel(later.v, now.v, 1e-12)
 
 
 @pytest.mark.parametrize("e", [0.0, 0.5, 0.9])
@@ -155,8 +154,8 @@ def test_kepler_against_adaptive_solver():
     s = kepler_orbit(t, M1, M2, A, ECC, G, mean_anomaly0=1.0)
     # DOP853 at rtol 1e-13 over three orbits: global error ~1e-11 (phase error grows
     # linearly); 1e-9 is the solver's accuracy with a margin of 100.
-    assert rel(sol.y[:3].T, s.r) < 1e-9
-    assert rel(sol.y[3:].T, s.v) < 1e-9
+    assert rel(sol.y[:3].T, s.r, 1e-9)
+    assert rel(sol.y[3:].T, s.v, 1e-9)
 
 
 def test_kepler_circular_orbit():
@@ -244,7 +243,7 @@ def test_linear_drag_against_adaptive_solver_and_energy_loss():
                     np.concatenate([PX0, PV0]), method="DOP853", t_eval=t, rtol=1e-13, atol=1e-13)
     x, v = projectile_linear_drag(t, PX0, PV0, GRAV, k)
     # A smooth, contracting problem: DOP853 at 1e-13 is good to ~1e-12 here.
-    assert rel(sol.y[:3].T, x) < 1e-10 and rel(sol.y[3:].T, v) < 1e-10
+    assert rel(sol.y[:3].T, x, 1e-10) and rel(sol.y[3:].T, v, 1e-10)
     # dE/dt = -k m |v|^2 (the drag power), by central differences (truncation ~h^2).
     h = 1e-4
     ep = projectile_energy(*projectile_linear_drag(t + h, PX0, PV0, GRAV, k), GRAV)

@@ -147,7 +147,7 @@ def test_unknown_device_is_exit_2_listing_devices(tmp_path, capsys):
 
 def test_bad_option_values_are_exit_2(tmp_path, capsys):
     assert run_cli("run", "box", "--dt", -1, "--out", tmp_path) == 2
-    assert "--dt: must be > 0" in capsys.readouterr().err
+    assert "--dt: must be a finite number > 0" in capsys.readouterr().err
     assert run_cli("run", "no_such_scene.toml", "--out", tmp_path) == 2
     assert "no such scene file" in capsys.readouterr().err
 

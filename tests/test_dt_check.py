@@ -97,8 +97,9 @@ def test_what_the_check_reads():
     assert not any("unstable" in w for w in check_scene_dt(scene(time={"dt": 1e-4}, **nb)))
     # SPH: the Courant factor of the first step (the SPH driver picks dt itself)
     with pytest.raises(SceneError, match=r"sph\.cfl"):
-        check_scene_dt(scene(sph={"cfl": 0.9}))
-    assert check_scene_dt(scene(sph={"cfl": 0.2})) == []
+        check_scene_dt(scene_from_dict({"description": "t", "sph": {"cfl": 0.9}}, "t.toml"))
+    assert check_scene_dt(scene_from_dict({"description": "t", "sph": {"cfl": 0.2}},
+                                          "t.toml")) == []
     # explicit Euler's growth over the run: --steps matters
     euler = dict(integrator="euler", forces=[{"type": "spring", "k": 1.0}])
     assert check_scene_dt(scene(time={"dt": 0.01, "steps": 100}, **euler)) == []

@@ -69,7 +69,7 @@ def test_plummer_conserves_momentum_and_matches_reference(device, integrator, pr
     tol = 1e-12 if precision == "float64" else 1e-5
     for name in ("position", "velocity"):
         assert np.linalg.norm(got[name] - want[name]) / np.linalg.norm(want[name]) < tol
-    row = sim.plan.extra_diagnostics(sim, got)
+    row = sim.plan.diagnostics(sim, got)
     # momentum: each pair force cancels to round-off; |p| / (M * v_typ ~ 0.7) below
     # N ulps of the precision
     ulp = 2.0 ** -23 if precision == "float32" else 2.0 ** -52
@@ -78,13 +78,23 @@ def test_plummer_conserves_momentum_and_matches_reference(device, integrator, pr
 
 
 def test_energy_error_shrinks_with_order(device):
-    # relative energy error after 2 periods: yoshida4 << leapfrog at the same dt
+    # Largest relative energy error over ~2 periods, sampled at golden-ratio spaced
+    # steps: never at whole periods, where time-symmetric methods return to their
+    # starting energy and read rounding noise. Leapfrog's error is O(dt^2) (~1e-3 at
+    # pericentre of e = 0.5 with T/400), Yoshida-4's O(dt^4): yoshida4 << leapfrog.
+    golden = (math.sqrt(5) - 1) / 2
+    samples = sorted({int(800 * ((k * golden) % 1.0)) + 1 for k in range(1, 25)})
     errors = {}
     for name in ("leapfrog", "yoshida4"):
         sim = Simulation(kepler(name, T / 400), device=device)
-        sim.step(800)
-        row = sim.plan.extra_diagnostics(sim, sim.state())
-        errors[name] = abs(row["total_energy"] + 0.12) / 0.12     # E = -G m1 m2 / (2a)
+        worst = 0.0
+        for step in samples:
+            sim.step(step - sim.steps_done)
+            row = sim.plan.diagnostics(sim, sim.state())
+            worst = max(worst, abs(row["total_energy"] + 0.12) / 0.12)   # E = -G m1 m2 / (2a)
+        errors[name] = worst
+    assert all(s % 400 for s in samples)            # no sample at a whole period
+    assert 1e-5 < errors["leapfrog"] < 1e-2
     assert 0 < errors["yoshida4"] < errors["leapfrog"] / 50
 
 
@@ -96,7 +106,7 @@ def test_leapfrog_energy_bounded_over_ten_thousand_orbits(device):
     errors = []
     while sim.steps_done < 200 * 10_000:
         sim.step(int(rng.integers(5000, 15000)))       # irregular sampling: no aliasing
-        row = sim.plan.extra_diagnostics(sim, sim.state())
+        row = sim.plan.diagnostics(sim, sim.state())
         errors.append(abs(row["total_energy"] + 0.12) / 0.12)
     early, late = max(errors[:20]), max(errors[-20:])
     assert late < 2 * early, (early, late)             # bounded: no secular growth

@@ -19,6 +19,7 @@ import math
 import numpy as np
 import pyopencl as cl
 import pytest
+from helpers import rel
 
 from streamsim.core.passes.base import StepUniforms
 from streamsim.core.state import AttributeSpec, DeviceState
@@ -38,10 +39,6 @@ def sum_tol(precision: str, n: int) -> float:
     return tol
 
 
-def rel(got, want) -> float:
-    den = np.linalg.norm(want)
-    assert den > 0, "vacuous comparison: the reference is zero"
-    return float(np.linalg.norm(np.asarray(got, np.float64) - want) / den)
 
 
 def make_state(device, precision, x, v=None, m=None) -> DeviceState:
@@ -97,7 +94,7 @@ def test_accelerations_match_reference(device, precision, per_body, n):
     p = NBodyAccelerate(G=G, eps=EPS, mass=mass, per_body_mass=per_body)
     got = run_pass(device, p, make_state(device, precision, x, m=m))
     want = ref.accelerations(x, G, EPS, mass * m if per_body else mass)
-    assert rel(got, want) < sum_tol(precision, n)
+    assert rel(got, want, sum_tol(precision, n))
 
 
 @pytest.mark.parametrize("precision", PRECISIONS)
@@ -112,7 +109,7 @@ def test_unsoftened_distinct_points(device, precision):
     assert p.defines["UNSOFTENED"]
     got = run_pass(device, p, make_state(device, precision, x))
     assert np.all(np.isfinite(got))
-    assert rel(got, ref.accelerations(x, G, 0.0, 1.0)) < sum_tol(precision, len(x))
+    assert rel(got, ref.accelerations(x, G, 0.0, 1.0), sum_tol(precision, len(x)))
 
 
 def test_two_bodies_analytic(device):
@@ -137,10 +134,12 @@ def test_compensated_is_as_good_or_better(device, precision):
     x, _ = plummer(n, precision, seed=7)
     want = ref.accelerations(x, G, EPS, 1.0)
     state = make_state(device, precision, x)
-    plain = rel(run_pass(device, NBodyAccelerate(G=G, eps=EPS), state), want)
-    comp = rel(run_pass(device, NBodyAccelerate(G=G, eps=EPS, compensated=True), state), want)
-    assert comp < sum_tol(precision, 16)
-    assert comp <= plain * 1.05
+    plain = rel(run_pass(device, NBodyAccelerate(G=G, eps=EPS), state), want,
+                sum_tol(precision, n))
+    comp = rel(run_pass(device, NBodyAccelerate(G=G, eps=EPS, compensated=True), state), want,
+               sum_tol(precision, 16))
+    assert comp and plain
+    assert comp.error <= plain.error * 1.05
 
 
 @pytest.mark.parametrize("precision", PRECISIONS)
@@ -185,11 +184,11 @@ def test_kernel_variants(device, precision, variant):
     got = run_pass(device, NBodyAccelerate(G=G, eps=EPS, per_body_mass=True,
                                            defines=dict(variant)),
                    make_state(device, precision, x, m=m))
-    assert rel(got, want) < sum_tol(precision, n)
+    assert rel(got, want, sum_tol(precision, n))
     phi = run_pass(device, NBodyPotential(G=G, eps=EPS, per_body_mass=True,
                                           defines=dict(variant)),
                    make_state(device, precision, x, m=m))
-    assert rel(phi, ref.potential(x, G, EPS, m)) < sum_tol(precision, n)
+    assert rel(phi, ref.potential(x, G, EPS, m), sum_tol(precision, n))
 
 
 def test_fast_math_is_close(device):
@@ -199,7 +198,7 @@ def test_fast_math_is_close(device):
     x, _ = plummer(n, "float32", seed=4)
     got = run_pass(device, NBodyAccelerate(G=G, eps=EPS, fast_math=True),
                    make_state(device, "float32", x))
-    assert rel(got, ref.accelerations(x, G, EPS, 1.0)) < 3 * 2.0 ** -14
+    assert rel(got, ref.accelerations(x, G, EPS, 1.0), 3 * 2.0 ** -14)
 
 
 @pytest.mark.parametrize("per_body", [False, True], ids=["equal-mass", "per-body-mass"])
@@ -214,7 +213,7 @@ def test_potential_matches_reference(device, precision, per_body):
     got = run_pass(device, p, make_state(device, precision, x, m=m))
     want = ref.potential(x, G, EPS, 0.9 * m if per_body else 0.9)
     assert np.all(want < 0)
-    assert rel(got, want) < sum_tol(precision, n)
+    assert rel(got, want, sum_tol(precision, n))
 
 
 @pytest.mark.parametrize("per_body", [False, True], ids=["equal-mass", "per-body-mass"])

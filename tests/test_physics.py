@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import rel
 
 from streamsim.core.integrators import INTEGRATORS
 from streamsim.core.scene import scene_from_dict
@@ -65,6 +66,42 @@ def test_projectile_with_linear_drag(device, name):
     order = INTEGRATORS[name].order
     assert np.linalg.norm(s["velocity"][0] - v_exact) < 10 * dt ** order
     assert np.linalg.norm(s["position"][0] - x_exact) < 10 * dt ** order
+
+
+def point_scene(integrator, forces, v0, dt, steps):
+    return scene_from_dict({
+        "description": "one particle", "integrator": integrator,
+        "particles": {"count": 1, "layout": "lattice", "min": [0.5, 2, -1], "max": [0.5, 2, -1],
+                      "velocity": list(v0)},
+        "forces": forces, "time": {"dt": dt, "steps": steps}})
+
+
+@pytest.mark.parametrize("backend", ["opencl", "numpy"])
+def test_leapfrog_is_exact_for_constant_gravity(device, backend):
+    # Kick-drift-kick integrates x'' = g exactly: x_n = x0 + v0 t + g t^2 / 2 with t = n dt.
+    # What is left is float64 rounding of 1000 steps (~1000 x 2^-53 relative), not the
+    # O(dt^2) error of a general force, which at dt = 0.01 would be ~1e-4.
+    g, v0, dt, steps = np.array([0.3, -9.81, 0.2]), np.array([3.0, 4.0, -1.0]), 0.01, 1000
+    sim = Simulation(point_scene("leapfrog", [{"type": "gravity", "g": list(g)}], v0, dt, steps),
+                     backend=backend, precision="float64",
+                     device=device if backend == "opencl" else None)
+    sim.step(steps)
+    t = steps * dt
+    s = sim.state()
+    assert rel(s["position"][0], np.array([0.5, 2, -1]) + v0 * t + 0.5 * g * t * t, 1e-12)
+    assert rel(s["velocity"][0], v0 + g * t, 1e-12)
+
+
+@pytest.mark.parametrize("name", ["symplectic_euler", "leapfrog", "yoshida4"])
+def test_splitting_methods_apply_linear_drag_by_its_exact_flow(device, name):
+    # With drag alone each kick multiplies v by exp(-k c dt) (the exact flow, Strang
+    # halves), so v_n = v0 exp(-k t) to float64 rounding for any dt: here k dt = 0.5,
+    # where any Taylor-type update would be off by percents.
+    k, v0, dt, steps = 5.0, np.array([3.0, -4.0, 1.0]), 0.1, 40
+    sim = Simulation(point_scene(name, [{"type": "linear_drag", "k": k}], v0, dt, steps),
+                     precision="float64", device=device)
+    sim.step(steps)
+    assert rel(sim.state()["velocity"][0], v0 * math.exp(-k * steps * dt), 1e-12)
 
 
 def test_leapfrog_orbit_energy_stays_bounded(device):

@@ -16,6 +16,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import rel
 from scenes_for_tests import SHAPES, scene_dict
 
 from streamsim.core.scene import scene_from_dict
@@ -35,8 +36,6 @@ NO_TRANSCENDENTALS = {("gravity",), ("attractors",), ("boundaries",), ("spring",
 STEPS = 20
 
 
-def rel(a, b):
-    return np.linalg.norm(a.astype(np.float64) - b) / np.linalg.norm(b)
 
 
 def run(scene, steps=STEPS, **kw):
@@ -53,13 +52,13 @@ def test_opencl_matches_numpy_reference(device, features, integrator, fuse):
     got64 = run(scene, precision="float64", device=device)
     got32 = run(scene, precision="float32", device=device)
     for name in ("position", "velocity"):
-        assert rel(got64[name], want[name]) < 1e-14, name
-        assert rel(got32[name], want[name]) < 1.2e-5, name
+        assert rel(got64[name], want[name], 1e-14), name
+        assert rel(got32[name], want[name], 1.2e-5), name
     for name in ("births", "alive"):
         if name in want:
             assert np.array_equal(got64[name], want[name]), name
     if "lifetime" in want:
-        assert rel(got64["lifetime"], want["lifetime"]) < 1e-14
+        assert rel(got64["lifetime"], want["lifetime"], 1e-14)
     if features in NO_TRANSCENDENTALS:
         want32 = run(scene, backend="numpy", precision="float32")
         for name in ("position", "velocity"):
@@ -76,7 +75,7 @@ def test_each_emitter_shape_matches_reference(device, shape):
     got = run(scene, steps=12, precision="float64", device=device)
     assert want["births"].sum() > scene.particles.count   # rebirths happened
     for name in ("position", "velocity", "lifetime"):
-        assert rel(got[name], want[name]) < 1e-14, name
+        assert rel(got[name], want[name], 1e-14), name
     assert np.array_equal(got["births"], want["births"])
 
 

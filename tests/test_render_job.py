@@ -192,7 +192,7 @@ def test_wave_scene_sheet_and_front():
     ({"type": "morph", "resolution": [1, 5]}, "kinematic.resolution: must be [nu, nv]"),
     ({"type": "morph"}, "kinematic.resolution: particles.count = 0 is not a square"),
     ({"type": "wave", "resolution": [4, 4], "wavelength": 0}, "kinematic.wavelength: must be > 0"),
-    ({"type": "wave", "resolution": [4, 4], "source": [1]}, "kinematic.source: must be an array"),
+    ({"type": "wave", "resolution": [4, 4], "source": [1]}, "kinematic.source: must be a list of 2 numbers"),
     ({"type": "morph", "resolution": [4, 4], "colour_by": "age"}, "kinematic.colour_by: "),
 ])
 def test_kinematic_table_errors_name_file_and_key(tmp_path, table, message):

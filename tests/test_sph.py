@@ -19,24 +19,23 @@ import re
 import tomllib
 
 import numpy as np
-import pyopencl as cl
 import pytest
+from helpers import rel
 
+from streamsim.core.scene import scene_from_dict
+from streamsim.core.simulation import Simulation
 from streamsim.errors import NumericalError, SceneError
-from streamsim.families.sph import SPHConfig, SPHSimulation, write_surge_front
-from streamsim.families.sph.config import SIGMA, TABLE, SPHParameters
-from streamsim.families.sph.reference import SPHReference
-from streamsim.families.sph.surge import MARTIN_MOYCE, dimensionless
+from streamsim.families.sph.config import SIGMA, TABLE, SPHConfig, SPHParameters
+from streamsim.families.sph.family import (
+    reference_of,
+    sph_scene,
+    summation_density,
+)
+from streamsim.families.sph.setup import lattice_cells, particle_counts
+from streamsim.families.sph.surge import MARTIN_MOYCE, dimensionless, write_surge_front
 from streamsim.resources import HEADER_FILES, SCENE_DIR
 
 A = 0.05715   # Martin & Moyce column width
-
-
-def rel(got, want):
-    want = np.asarray(want, dtype=np.float64)
-    den = np.linalg.norm(want)
-    assert den > 0, "vacuous comparison"
-    return np.linalg.norm(np.asarray(got, dtype=np.float64) - want) / den
 
 
 def dambreak(res=10, **kw):
@@ -48,12 +47,26 @@ def tank(res=16, **kw):
     return SPHConfig(kind="tank", dx=A / res, fluid_size=(A, A, A), tank_size=(A, 1.5 * A, A), **kw)
 
 
-def reference_of(sim):
-    s = sim.state()
-    return SPHReference(sim.params, s["position"], s["velocity"], s["density"], sim.n_fluid,
-                        euler_every=sim.config.verlet_euler_every,
-                        velocity_prev=s["velocity_prev"], density_prev=s["density_prev"],
-                        steps=sim.steps, dt=sim.dt, time=sim.time)
+def simulation(cfg, device, **kw):
+    return Simulation(sph_scene(cfg), device=device, **kw)
+
+
+def n_fluid(cfg):
+    return particle_counts(cfg)[0]
+
+
+def diagnostics(sim):
+    return sim.plan.diagnostics(sim, sim.state())
+
+
+def sampled(sim, t_end, interval):
+    """Step to each multiple of ``interval`` up to ``t_end``, yielding the diagnostics row."""
+    k = 1
+    yield diagnostics(sim)
+    while sim.time < t_end - 1e-12:
+        sim.advance_to(min(k * interval, t_end))
+        k += 1
+        yield diagnostics(sim)
 
 
 # --- the kernel and the parameter table ---------------------------------------------------
@@ -89,30 +102,40 @@ def lattice_sum(dim, hdx):
 def test_density_summation_on_lattice_gives_rest_density(device, dim, hdx, tol):
     cfg = SPHConfig(kind="tank", dim=dim, dx=A / 8, h_over_dx=hdx, fluid_size=(A, A, A),
                     tank_size=(A, A, A), boundary_layers=math.ceil(2 * hdx))
-    sim = SPHSimulation(cfg, device=device)
-    rho = sim.summation_density()
+    sim = simulation(cfg, device)
+    rho = summation_density(sim)
     s = sim.state()
     x = s["position"]
     # Particles whose whole support lies in the lattice (walls continue it; the top
     # is open): deeper than 2h below the free surface.
-    top = sim.scene.counts[1] * cfg.dx
-    full = s["fluid"] & (x[:, 1] < top - sim.params.support)
+    top = lattice_cells(cfg)[1][1] * cfg.dx
+    full = s["fluid"] & (x[:, 1] < top - SPHParameters.from_config(cfg).support)
     assert full.sum() >= 8
     got = rho[full] / cfg.rho0
     expected = lattice_sum(dim, hdx)                 # the quadrature error, independently
     assert np.max(np.abs(got - expected)) < 1e-5     # float32 sums of ~20-80 terms
     assert np.max(np.abs(got - 1.0)) < tol
-    # Shepard normalisation restores rho0 exactly on the lattice (fluid at rho0 here
-    # only if the input density is uniform, so compare to the exact ratio instead).
-    shep = sim.summation_density(shepard=True)
-    assert np.all(np.isfinite(shep))
+    # Shepard normalisation of the hydrostatic initial density, against an O(N^2)
+    # brute force of Colagrossi & Landrini's eq. 27 in float64: sum W / sum (W / rho_j)
+    # for fluid particles, wall particles unchanged. float32 sums of ~20-80 terms
+    # of O(1) relative size: 1e-5.
+    shep = summation_density(sim, shepard=True)
+    params = SPHParameters.from_config(cfg)
+    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2)
+    q = d / params.h
+    w = np.where(q < 2, (1 - q / 2) ** 4 * (1 + 2 * q), 0.0)
+    rho0 = s["density"].astype(np.float64)
+    want = np.where(s["fluid"], w.sum(axis=1) / (w / rho0[None, :]).sum(axis=1), rho0)
+    assert rel(shep, want, 1e-5)
+    # and it is not the identity: the hydrostatic column's density varies with depth
+    assert np.ptp(rho0[s["fluid"]]) > 1e-3 * cfg.rho0
 
 
 def test_shepard_on_uniform_density_is_exact(device):
     cfg = tank(res=8, alpha=0.1)
-    sim = SPHSimulation(cfg, device=device)
-    sim.state_.upload("density", np.full(sim.n, cfg.rho0))
-    shep = sim.summation_density(shepard=True)
+    sim = simulation(cfg, device)
+    sim.device_state.upload("density", np.full(sim.n, cfg.rho0))
+    shep = summation_density(sim, shepard=True)
     # sum W / sum (W / rho0) = rho0 up to float32 rounding of the two sums
     assert np.max(np.abs(shep / cfg.rho0 - 1.0)) < 1e-6
 
@@ -121,7 +144,7 @@ def test_shepard_on_uniform_density_is_exact(device):
 @pytest.mark.parametrize("precision,tol", [("float64", 1e-10), ("float32", 1e-3)])
 def test_steps_agree_with_numpy_reference(device, precision, tol):
     cfg = dambreak(res=10, verlet_euler_every=4)
-    sim = SPHSimulation(cfg, device=device, precision=precision)
+    sim = simulation(cfg, device, precision=precision)
     sim.step(25)                                  # a moving column: viscosity acts
     ref = reference_of(sim)
     acc, drho, dt = ref.rates()
@@ -130,90 +153,110 @@ def test_steps_agree_with_numpy_reference(device, precision, tol):
         ref.step()
         assert abs(sim.dt - ref.dt) <= tol * ref.dt
     s = sim.state()
-    assert rel(s["position"], ref.position) < tol * 1e-2   # x = x + dt v: well conditioned
-    assert rel(s["velocity"], ref.velocity) < tol
-    assert rel(s["density"] - cfg.rho0, ref.density - cfg.rho0) < tol
-    assert np.max(np.abs(acc[: sim.n_fluid])) > 1.0     # non-trivial forces were compared
+    assert rel(s["position"], ref.position, tol * 1e-2)   # x = x + dt v: well conditioned
+    assert rel(s["velocity"], ref.velocity, tol)
+    assert rel(s["density"] - cfg.rho0, ref.density - cfg.rho0, tol)
+    assert np.max(np.abs(acc[: n_fluid(cfg)])) > 1.0     # non-trivial forces were compared
 
 
 def test_one_step_rates_agree(device):
     """The very first step (forward Euler) from the initial state, float64."""
-    sim = SPHSimulation(dambreak(res=10), device=device, precision="float64")
+    sim = simulation(dambreak(res=10), device, precision="float64")
     ref = reference_of(sim)
     sim.step()
     ref.step()
     s = sim.state()
-    assert rel(s["velocity"], ref.velocity) < 1e-12
+    assert rel(s["velocity"], ref.velocity, 1e-12)
     assert sim.dt == pytest.approx(ref.dt, rel=1e-14)
 
 
 def test_time_step_conditions(device):
-    sim = SPHSimulation(dambreak(res=10), device=device, precision="float64")
-    p = sim.params
+    cfg = dambreak(res=10)
+    sim = simulation(cfg, device, precision="float64")
+    p = SPHParameters.from_config(cfg)
     sim.step(30)
     ref = reference_of(sim)
     acc, drho, dt = ref.rates()
     sim.step()
     cfl = p.cfl * p.h / p.c0
     assert sim.dt <= cfl * (1 + 1e-12)                     # never above the bare CFL
-    a_max = np.max(np.linalg.norm(acc[: sim.n_fluid], axis=1))
+    a_max = np.max(np.linalg.norm(acc[: n_fluid(cfg)], axis=1))
     assert sim.dt <= p.cforce * math.sqrt(p.h / a_max) * (1 + 1e-12)   # force condition
     assert sim.dt == pytest.approx(dt, rel=1e-12)
-    slow = SPHSimulation(dambreak(res=10, dt_max=1e-6), device=device)
+    slow = simulation(dambreak(res=10, dt_max=1e-6), device)
     slow.step()
     assert slow.dt == pytest.approx(1e-6, rel=1e-6)          # the user cap applies
 
 
 # --- physics ----------------------------------------------------------------------------------
-def settled_pressure_error(sim, samples=5):
+def settled_pressure_error(sim, cfg, samples=5):
     """Max over 8 depth layers of |<p> - rho0 g (H - <y>)| / (rho0 g H), <> over layer
     and over the last ``samples`` output intervals (averages out the residual sloshing)."""
-    H = sim.scene.counts[1] * sim.config.dx
-    g = abs(sim.config.gravity[1])
+    H = lattice_cells(cfg)[1][1] * cfg.dx
+    g = abs(cfg.gravity[1])
     acc = []
-
-    def record(s, d):
-        st = s.state()
+    for _ in sampled(sim, cfg.t_end, cfg.t_end / 20):
+        st = sim.state()
         f = st["fluid"]
         acc.append((st["position"][f, 1], st["pressure"][f]))
-
-    interval = sim.config.t_end / 20
-    sim.run(interval=interval, callback=record)
     ys = np.concatenate([y for y, _ in acc[-samples:]])
     ps = np.concatenate([p for _, p in acc[-samples:]])
     bins = np.minimum((ys / H * 8).astype(int), 7)
-    errs = [abs(ps[bins == b].mean() - sim.config.rho0 * g * (H - ys[bins == b].mean()))
+    errs = [abs(ps[bins == b].mean() - cfg.rho0 * g * (H - ys[bins == b].mean()))
             for b in range(8)]
-    return max(errs) / (sim.config.rho0 * g * H)
+    return max(errs) / (cfg.rho0 * g * H)
 
 
 @pytest.mark.parametrize("hdx,tol", [(1.3, 0.045), (1.5, 0.015)])
 def test_tank_settles_to_hydrostatic_pressure(device, hdx, tol):
-    sim = SPHSimulation(tank(res=16, h_over_dx=hdx, t_end=0.25), device=device)
-    err = settled_pressure_error(sim)
+    cfg = tank(res=16, h_over_dx=hdx, t_end=0.25)
+    sim = simulation(cfg, device)
+    err = settled_pressure_error(sim, cfg)
     assert err < tol
-    d = sim.diagnostics()
+    d = diagnostics(sim)
     assert d["left_tank"] == 0 and d["outside"] == 0
-    assert d["kinetic_energy"] < 1e-6 * sim.config.rho0 * 9.81 * A**3   # at rest
+    assert d["kinetic_energy"] < 1e-6 * cfg.rho0 * 9.81 * A**3   # at rest
+
+
+def surge_front(cfg, device):
+    """(T, Z) of the dam break ``cfg`` sampled every output_interval, and the worst
+    left_tank / outside counts over the run."""
+    sim = simulation(cfg, device)
+    rows = list(sampled(sim, cfg.t_end, cfg.output_interval))
+    T, Z = dimensionless([r["time"] for r in rows], [r["surge_front"] for r in rows], A)
+    worst = {k: max(r[k] for r in rows) for k in ("left_tank", "outside")}
+    return T, Z, worst, rows[-1]
 
 
 def test_dambreak_does_not_leak_and_front_advances(device):
     # Through the impact on the far wall (T ~ 3) and the run-up (to T ~ 5).
     cfg = dambreak(res=10, t_end=5.0 / math.sqrt(2 * 9.81 / A), output_interval=0.01)
-    sim = SPHSimulation(cfg, device=device)
-    worst = {"left_tank": 0, "outside": 0}
-
-    def watch(s, d):
-        for k in worst:
-            worst[k] = max(worst[k], d[k])
-
-    times, fronts = sim.run(callback=watch)
+    T, Z, worst, last = surge_front(cfg, device)
     assert worst == {"left_tank": 0, "outside": 0}
-    T, Z = dimensionless(times, fronts, A)
-    assert Z[0] < 1.0 and Z.max() > 3.7                      # reached the far wall (Z = 4)
-    d = sim.diagnostics()
-    assert d["live"] == sim.n_fluid
-    assert d["max_density_error"] < 0.1                      # weakly compressible still
+    # The front advances at every sample before the impact (measured: by >= 0.024 a
+    # per 0.01 s) and reaches the far wall (Z = 4: the tank is 4a long; the leading
+    # particle stops dx/2 short of it) to within a lattice spacing dx / a = 0.1.
+    before = T < 2.5
+    assert np.all(np.diff(Z[before]) > 0)
+    assert Z.max() > 4.0 - 1.0 / 10
+    assert last["live"] == n_fluid(cfg)
+    assert last["max_density_error"] < 0.1                      # weakly compressible still
+
+
+def test_coarse_surge_front_follows_martin_moyce(device):
+    """The default suite's comparison with the experiment (the slow test below is the
+    fine one). At a / dx = 10 the front is within 0.07 a of Martin & Moyce's four points
+    up to T = 2.8 (measured: +0.03, +0.05, -0.02, -0.07): the coarse column's larger
+    numerical viscosity happens to offset the early lead that finer columns show (the
+    experiment's gate is not instantaneous). Bound: 0.2 a, two lattice spacings; a
+    front that stalls or runs off falls outside it by T = 2."""
+    cfg = dambreak(res=10, t_end=2.8 / math.sqrt(2 * 9.81 / A))
+    T, Z, worst, _ = surge_front(cfg, device)
+    mm = MARTIN_MOYCE[MARTIN_MOYCE[:, 0] < T[-1]]
+    assert len(mm) == 4
+    lead = np.interp(mm[:, 0], T, Z) - mm[:, 1]
+    assert np.max(np.abs(lead)) < 0.2, lead
+    assert worst == {"left_tank": 0, "outside": 0}
 
 
 @pytest.mark.slow
@@ -221,9 +264,7 @@ def test_surge_front_follows_martin_moyce(device):
     # Before the front reaches the far wall: within 0.35 a of the experiment (SPH runs
     # ahead of it early on: the experiment's gate is not instantaneous).
     cfg = dambreak(res=30, t_end=2.8 / math.sqrt(2 * 9.81 / A))
-    sim = SPHSimulation(cfg, device=device)
-    times, fronts = sim.run()
-    T, Z = dimensionless(times, fronts, A)
+    T, Z, _, _ = surge_front(cfg, device)
     mm = MARTIN_MOYCE[MARTIN_MOYCE[:, 0] < T[-1]]
     assert np.max(np.abs(np.interp(mm[:, 0], T, Z) - mm[:, 1])) < 0.35
 
@@ -232,7 +273,7 @@ def test_surge_front_follows_martin_moyce(device):
 def test_bitwise_deterministic_across_work_group_sizes(device):
     states = []
     for local_size in (None, 8, 64, None):
-        sim = SPHSimulation(dambreak(res=8), device=device, local_size=local_size)
+        sim = simulation(dambreak(res=8), device, local_size=local_size)
         sim.step(45)
         s = sim.state()
         states.append([s[k].view(np.uint8) for k in ("position", "velocity", "density")]
@@ -243,10 +284,10 @@ def test_bitwise_deterministic_across_work_group_sizes(device):
 
 
 def test_non_finite_state_raises(device):
-    sim = SPHSimulation(dambreak(res=8), device=device)
+    sim = simulation(dambreak(res=8), device)
     v = np.zeros((sim.n, 3))
     v[3, 1] = np.nan
-    sim.state_.upload("velocity", v)
+    sim.device_state.upload("velocity", v)
     with pytest.raises(NumericalError):
         sim.step(2)
 
@@ -261,9 +302,9 @@ def test_non_finite_state_raises(device):
     ({"h_over_dx": 2.0}, "scenes/x.toml: sph.boundary_layers: must be >= ceil(2 h/dx) = 4"),
     ({"alpha": "0.1"}, "scenes/x.toml: sph.alpha: must be a number, got '0.1'"),
 ])
-def test_from_dict_rejects_bad_tables(device, table, message):
+def test_bad_tables_are_rejected_at_load(table, message):
     with pytest.raises(SceneError) as exc:
-        SPHSimulation.from_dict(table, "scenes/x.toml", device=device)
+        scene_from_dict({"description": "x", "sph": table}, "scenes/x.toml")
     assert str(exc.value).startswith(message)
 
 
@@ -271,7 +312,7 @@ def test_from_dict_rejects_bad_tables(device, table, message):
 def test_bundled_scene_tables_load(name):
     data = tomllib.loads((SCENE_DIR / f"{name}.toml").read_text())
     assert isinstance(data["description"], str) and data["description"]
-    cfg = SPHConfig.from_table(data["sph"], f"scenes/{name}.toml")
+    cfg = scene_from_dict(data, f"scenes/{name}.toml").tables["sph"]
     assert cfg.kind == name
     params = SPHParameters.from_config(cfg)
     assert params.c0 > 5 * math.sqrt(2 * 9.81 * cfg.fluid_size[1])   # Mach < 0.2
@@ -288,46 +329,3 @@ def test_write_surge_front(tmp_path):
     assert T == pytest.approx(0.15 * math.sqrt(2 * 9.81 / A), rel=1e-5)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["surge_front.csv", "surge_front.png"]
-
-
-# --- the stream rule for the SPH passes -------------------------------------------------------
-def _bytes(queue, buf):
-    host = np.empty(buf.size, dtype=np.uint8)
-    cl.enqueue_copy(queue, host, buf)
-    return host
-
-
-@pytest.mark.parametrize("precision", ["float32", "float64"])
-def test_sph_passes_follow_the_stream_rule(device, precision):
-    """Outputs pre-filled with all-ones (a NaN no arithmetic makes) are all
-    overwritten; every input buffer is bit-identical afterwards."""
-    from streamsim.core.passes.base import StepUniforms
-    sim = SPHSimulation(dambreak(res=8), device=device, precision=precision)
-    sim.step(12)
-    st, q = sim.state_, device.queue
-    sim.summation_density()                       # builds the plain-summation pass
-    density = sim._summation[False]
-    sim.grid.update(st)
-    u = StepUniforms(sim.dt, sim.time, sim.steps)
-    for p in (sim.pack, sim.forces, *sim.reduce, sim.integrate, sim.shepard, density):
-        p.arguments(st, u)                        # creates its scratch buffers
-        outputs = [st.dst(a) for a in p.writes] + [st.scratch[s] for s in p.writes_scratch
-                                                   if s in st.scratch]
-        if p is sim.reduce[1]:
-            outputs = [st.scratch["dt"]]
-        inputs = ([st.src(a) for a in st.pairs] + list(st.constants.values())
-                  + [st.scratch[s] for s in p.reads_scratch] + [sim.grid.cell_start])
-        inputs = [b for b in inputs if all(b.int_ptr != o.int_ptr for o in outputs)]
-        before = [_bytes(q, b) for b in inputs]
-        for o in outputs:
-            cl.enqueue_fill_buffer(q, o, np.uint8(0xFF), 0, o.size)
-        p.enqueue(q, st, u)
-        q.finish()
-        for b, was in zip(inputs, before):
-            assert np.array_equal(_bytes(q, b), was), f"{p.name} changed an input"
-        for o in outputs:
-            used = o.size
-            if p is sim.reduce[0]:
-                used = p.partials(st.n) * np.dtype(p.real).itemsize
-            assert not np.any(np.all(_bytes(q, o)[:used].reshape(-1, 4) == 0xFF, axis=1)), \
-                f"{p.name} left an output element unwritten"

@@ -25,7 +25,8 @@ def test_dambreak_run_writes_everything(tmp_path):
     rows = read_csv(out / "diagnostics.csv")
     assert int(rows[-1]["step"]) == 90 and int(rows[-1]["left_tank"]) == 0
     assert sorted(p.name for p in (out / "snapshots").iterdir()) == [
-        "snap_00000000.npz", "snap_00000040.npz", "snap_00000080.npz"]
+        "snap_00000000.npz", "snap_00000040.npz", "snap_00000080.npz",
+        "snap_00000090.npz"]   # every 40 steps and at the end
 
 
 def test_sph_resume_is_bitwise_identical(tmp_path):

@@ -384,8 +384,7 @@ def sph_verdicts() -> list[dict]:
     table = tomllib.loads((SCENE_DIR / "dambreak.toml").read_text())["sph"]
     rows = []
     for cfl in (0.1, 0.2, 0.25, 0.4, 0.6, 1.0):
-        d = {"description": "stress: SPH Courant factor", "sph": dict(table, cfl=cfl),
-             "time": {"dt": 1e-4, "steps": 10}}
+        d = {"description": "stress: SPH Courant factor", "sph": dict(table, cfl=cfl)}
         v, message = verdict(scene_from_dict(d, "<stress sph>"))
         rows.append({"cfl": cfl, "check": v, "message": message})
     return rows

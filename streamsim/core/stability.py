@@ -48,10 +48,10 @@ dt <= 0.25 h / c, 0.125 h^2 / nu, 0.25 sqrt(h / |a|)).
 SceneError naming the suggested dt; one that is close to a limit or only
 inaccurate yields warnings the engine prints.
 
-``check_scene_dt(scene)`` is the pre-run check of a scene with a fixed dt (each
-family's ``check_dt``, which ``streamsim run`` calls before anything is built,
-uses it with the family's own terms): it derives the frequencies from the scene
-and calls ``check_dt``. What it reads:
+``check_scene_dt(scene)`` is the pre-run check of ``streamsim run`` (before
+anything is built): the scene family's ``check_dt``. For a fixed dt that is
+``check_fixed_dt`` with the family's own terms: it derives the frequencies from
+the scene and calls ``check_dt``. What it reads:
 
 * springs: w^2 = sum k; attractors with softening eps > 0: the core frequency
   w0^2 = GM / eps^3 (the largest over attractors, added to the springs' w^2:
@@ -87,6 +87,7 @@ from streamsim.errors import SceneError
 
 __all__ = [
     "check_dt",
+    "check_fixed_dt",
     "check_scene_dt",
     "scene_omega",
     "drag_limit",
@@ -400,7 +401,13 @@ def scene_omega(scene) -> tuple[float, list[str], list[str]]:
     return math.sqrt(w2), sources, warnings
 
 
-def check_scene_dt(scene, strict: bool = True, *, omega_terms=(), nbody: dict | None = None,
+def check_scene_dt(scene, strict: bool = True) -> list[str]:
+    """The pre-run dt check of any scene: its family's ``check_dt``."""
+    from streamsim.families.registry import family_of
+    return family_of(scene).check_dt(scene, strict)
+
+
+def check_fixed_dt(scene, strict: bool = True, *, omega_terms=(), nbody: dict | None = None,
                    warnings=()) -> list[str]:
     """The pre-run dt check of a scene with a fixed ``time.dt`` (see the module docstring
     for what it reads). A family adds its own terms: ``omega_terms`` (angular frequency,

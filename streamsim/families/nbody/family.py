@@ -21,7 +21,7 @@ from streamsim.core.passes.gather import RK_ATTRIBUTES, gather_passes
 from streamsim.core.passes.local import LocalPass
 from streamsim.core.plan import Plan, base_rows
 from streamsim.core.schema import between, ge, gt, meta
-from streamsim.core.stability import check_scene_dt
+from streamsim.core.stability import check_fixed_dt
 from streamsim.core.state import AttributeSpec
 from streamsim.errors import SceneError
 from streamsim.families.base import Family, Table
@@ -239,7 +239,7 @@ class NBodyFamily(Family):
                 warnings.append(f"time.dt = {scene.time.dt:g} exceeds the softening crossing "
                                 f"time eps / sqrt(G M / R) = {crossing:.3g} (M = {total:g}, "
                                 f"R = {radius:.3g}): a particle moves more than eps per step")
-        return check_scene_dt(scene, strict, omega_terms=terms, nbody=nbody, warnings=warnings)
+        return check_fixed_dt(scene, strict, omega_terms=terms, nbody=nbody, warnings=warnings)
 
 
 def _masses(scene) -> tuple[float, float, float | None]:

@@ -14,7 +14,7 @@ from streamsim.core.integrators import get_integrator
 from streamsim.core.params import local_physics
 from streamsim.core.passes.local import make_local_passes
 from streamsim.core.plan import Plan
-from streamsim.core.stability import check_scene_dt
+from streamsim.core.stability import check_fixed_dt
 from streamsim.core.state import AttributeSpec
 from streamsim.errors import SceneError
 from streamsim.families.base import Family
@@ -69,7 +69,7 @@ class Particles(Family):
                     initial_state=lambda: initial_state(scene))
 
     def check_dt(self, scene, strict: bool = True) -> list[str]:
-        return check_scene_dt(scene, strict)
+        return check_fixed_dt(scene, strict)
 
 
 PARTICLES = Particles()

@@ -1,0 +1,30 @@
+"""Test helpers that live once (shared/STYLE.md): a relative-error check that cannot be vacuous."""
+import numpy as np
+
+
+class RelCheck:
+    """The outcome of ``rel``: true when the error is below the tolerance; its repr shows
+    both, so a failing ``assert rel(...)`` says by how much it failed."""
+
+    def __init__(self, error: float, tol: float):
+        self.error, self.tol = error, tol
+
+    def __bool__(self) -> bool:
+        return self.error < self.tol
+
+    def __repr__(self) -> str:
+        op = "<" if self else ">="
+        return f"rel error {self.error:.3g} {op} tol {self.tol:.3g}"
+
+
+def rel(got, want, tol: float) -> RelCheck:
+    """|got - want| / |want| < tol (2-norms, in float64). Refuses a tolerance outside
+    (0, 1) and a zero reference: either would make the check pass by construction."""
+    if not 0 < tol < 1:
+        raise ValueError(f"a relative tolerance must lie in (0, 1), got {tol!r}")
+    want = np.asarray(want, dtype=np.float64)
+    den = np.linalg.norm(want)
+    if not (den > 0 and np.isfinite(den)):
+        raise ValueError("relative error against a zero or non-finite reference")
+    err = float(np.linalg.norm(np.asarray(got, dtype=np.float64) - want) / den)
+    return RelCheck(err if np.isfinite(err) else np.inf, tol)
