@@ -7,12 +7,9 @@ pyopencl's binary cache skips the compile).
 A thin wrapper: the measurement lives in streamsim/bench/build_times.py, which
 ``streamsim bench throughput`` also uses.
 """
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from streamsim.bench.build_times import main  # noqa: E402
+from streamsim.bench.build_times import main
 
 if __name__ == "__main__":
     main()

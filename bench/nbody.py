@@ -1,6 +1,6 @@
 """Benchmark: the N-body gather (kernels/nbody_accelerate.cl) against blocked numpy.
 
-    /tmp/venv/bin/python bench/nbody.py [--sizes 4096 16384 65536] [--repeats 5] [--out DIR]
+    python bench/nbody.py [--sizes 4096 16384 65536] [--repeats 5] [--out DIR]
 
 One problem per N: a Plummer sphere (seed 0), equal masses 1/N, G = 1,
 eps = 0.01. Each round times, interleaved, OpenCL float32, OpenCL float32
@@ -34,13 +34,11 @@ from pathlib import Path
 import numpy as np
 import pyopencl as cl
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from streamsim.core.device import get_device  # noqa: E402
-from streamsim.core.passes.base import StepUniforms  # noqa: E402
-from streamsim.core.state import AttributeSpec, DeviceState  # noqa: E402
-from streamsim.families.nbody import reference as ref  # noqa: E402
-from streamsim.families.nbody.passes import NBodyAccelerate  # noqa: E402
+from streamsim.core.device import get_device
+from streamsim.core.passes.base import StepUniforms
+from streamsim.core.state import AttributeSpec, DeviceState
+from streamsim.families.nbody import reference as ref
+from streamsim.families.nbody.passes import NBodyAccelerate
 
 FLOPS_PER_PAIR = 20
 G, EPS = 1.0, 0.01

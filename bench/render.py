@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -36,13 +35,10 @@ from types import SimpleNamespace
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from streamsim.core.scene import load_scene  # noqa: E402
-from streamsim.core.simulation import Simulation  # noqa: E402
-from streamsim.render.job import STAGES, RenderJob  # noqa: E402
-from streamsim.run.runner import RunOptions  # noqa: E402
+from streamsim.core.scene import load_scene
+from streamsim.core.simulation import Simulation
+from streamsim.render.job import STAGES, RenderJob
+from streamsim.run.runner import RunOptions
 
 
 def make_job(sim, out: Path, size: int) -> RenderJob:
@@ -109,7 +105,7 @@ def main() -> None:
                     help="step of the steady-state phase's start (0: skip that phase)")
     args = ap.parse_args()
 
-    scene = load_scene(ROOT / "scenes" / "fountain.toml")
+    scene = load_scene("fountain")
     sim = Simulation(scene)
     phases = [("from step 0", 0, sim.state())]
     if args.steady_from:

@@ -1,6 +1,6 @@
 """WCSPH throughput: the OpenCL passes against the numpy + cKDTree reference, side by side.
 
-    /tmp/venv/bin/python bench/sph.py [--sizes 65536 262144 1048576] [--json out.json]
+    python bench/sph.py [--sizes 65536 262144 1048576] [--json out.json]
 
 Problem: the 2D dam break (Martin & Moyce geometry, h = 1.3 dx: about 20 neighbours
 per particle), with dx chosen so fluid + wall particles come closest to each size.
@@ -23,14 +23,12 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-
-from streamsim.core.device import get_device  # noqa: E402
-from streamsim.core.state import DeviceState  # noqa: E402
-from streamsim.families.sph import SPHConfig, SPHSimulation, build_particles  # noqa: E402
-from streamsim.families.sph.config import MM_A  # noqa: E402
-from streamsim.families.sph.reference import SPHReference  # noqa: E402
-from streamsim.families.sph.simulation import SPECS  # noqa: E402
+from streamsim.core.device import get_device
+from streamsim.core.simulation import Simulation
+from streamsim.core.state import DeviceState
+from streamsim.families.sph.config import MM_A, SPHConfig
+from streamsim.families.sph.family import ATTRIBUTES, device_of, reference_of, sph_scene
+from streamsim.families.sph.setup import particle_counts
 
 NUMPY_CKDTREE_MPS = {2**14: 1.0, 2**16: 0.8}   # the issue's figures for this machine
 CYTHON_OPENMP_MPS = 2.0                         # 2D dam break, ~12k particles
@@ -40,7 +38,7 @@ def config_for(size: int) -> SPHConfig:
     """The dam break whose particle count (fluid + walls) is closest to ``size``
     (the count grows monotonically with the resolution a/dx: bisect on it)."""
     def count(res):
-        return build_particles(SPHConfig(dx=MM_A / res)).n
+        return particle_counts(SPHConfig(dx=MM_A / res))[1]
 
     lo, hi = 4, 8
     while count(hi) < size:
@@ -61,28 +59,28 @@ def window(fn, steps: int, finish) -> float:
 
 def bench_size(size: int, args, device) -> dict:
     cfg = config_for(size)
-    sim = SPHSimulation(cfg, device=device, precision=args.precision)
+    sim = Simulation(sph_scene(cfg), device=device, precision=args.precision)
+    grid = device_of(sim).grid
     q = device.queue
     sim.step(args.warmup)
     q.finish()
     s = sim.state()
-    ref = SPHReference(sim.params, s["position"], s["velocity"], s["density"], sim.n_fluid,
-                       euler_every=cfg.verlet_euler_every, velocity_prev=s["velocity_prev"],
-                       density_prev=s["density_prev"], steps=sim.steps, dt=sim.dt)
+    ref = reference_of(sim)
     ref.step(1)                                    # builds its first neighbour list
     neighbours = ref.mean_neighbours()
 
     # The grid's share is timed on a copy of what a step sorts by (positions and ids;
     # a step reorders nothing), so that the extra sorts leave the simulation alone.
     copy = DeviceState(device.context, q, sim.n,
-                       [spec for spec in SPECS if spec.name in ("position", "id")], args.precision)
+                       [spec for spec in ATTRIBUTES if spec.name in ("position", "id")],
+                       args.precision)
     copy.upload("position", s["position"])
     copy.upload("id", np.arange(sim.n, dtype=np.uint32))
 
     dev_t, ref_t, grid_t = [], [], []
     for _ in range(args.repeats):
         dev_t.append(window(sim.step, args.steps, q.finish))
-        grid_t.append(window(lambda k: [sim.grid.update(copy, ()) for _ in range(k)],
+        grid_t.append(window(lambda k: [grid.update(copy, ()) for _ in range(k)],
                              args.steps, q.finish))
         ref_t.append(window(ref.step, args.ref_steps, lambda: None))
     n = sim.n
@@ -91,9 +89,9 @@ def bench_size(size: int, args, device) -> dict:
     # between repeats hits both sides of a pair alike (bench/README.md)
     ratios = [r / d for r, d in zip(ref_t, dev_t)]
     return {
-        "size": size, "particles": n, "fluid": sim.n_fluid, "dx": cfg.dx,
-        "neighbours": neighbours, "grid_dims": list(sim.grid.dims),
-        "sort_digit_passes": sim.grid.digit_passes,
+        "size": size, "particles": n, "fluid": particle_counts(cfg)[0], "dx": cfg.dx,
+        "neighbours": neighbours, "grid_dims": list(grid.dims),
+        "sort_digit_passes": grid.digit_passes,
         "device_step_s": dev, "device_steps_s": dev_t,
         "reference_step_s": refm, "reference_steps_s": ref_t,
         "grid_update_s": grid, "grid_share": grid / dev,
