@@ -142,6 +142,16 @@ class Run:
             return True
         return False
 
+    def _due_by_cadence(self, before: dict, row: dict) -> bool:
+        """Whether ``row`` (after ``before``) was recorded by the cadence, not as a run's
+        last row: resuming drops such a row, so the CSV is the uninterrupted run's."""
+        c = self.cadence
+        if c.diagnostics_every:
+            return int(row["step"]) % c.diagnostics_every == 0
+        index = [int(math.floor((float(r["time"]) + TIME_SLACK) / c.diagnostics_interval))
+                 for r in (before, row)]
+        return index[1] > index[0]
+
     def start(self, resume: bool) -> None:
         self.snapshots = self.out / SNAPSHOT_DIR
         sim = self.sim
@@ -154,6 +164,8 @@ class Run:
             self.rows = [r for r in read_csv(self.out / "diagnostics.csv")
                          if int(r["step"]) <= sim.steps_done] \
                 if (self.out / "diagnostics.csv").exists() else []
+            if len(self.rows) > 1 and not self._due_by_cadence(self.rows[-2], self.rows[-1]):
+                self.rows.pop()       # written only because the last run ended there
             self.log(f"resuming from {snap.name} (step {sim.steps_done}, t = {sim.time:.6g})")
         else:
             self.snapshots.mkdir(parents=True, exist_ok=True)
