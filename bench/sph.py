@@ -60,7 +60,7 @@ def window(fn, steps: int, finish) -> float:
 def bench_size(size: int, args, device) -> dict:
     cfg = config_for(size)
     sim = Simulation(sph_scene(cfg), device=device, precision=args.precision)
-    grid = device_of(sim).grid
+    neighbour_grid = device_of(sim).grid
     q = device.queue
     sim.step(args.warmup)
     q.finish()
@@ -80,7 +80,7 @@ def bench_size(size: int, args, device) -> dict:
     dev_t, ref_t, grid_t = [], [], []
     for _ in range(args.repeats):
         dev_t.append(window(sim.step, args.steps, q.finish))
-        grid_t.append(window(lambda k: [grid.update(copy, ()) for _ in range(k)],
+        grid_t.append(window(lambda k: [neighbour_grid.update(copy, ()) for _ in range(k)],
                              args.steps, q.finish))
         ref_t.append(window(ref.step, args.ref_steps, lambda: None))
     n = sim.n
@@ -90,8 +90,8 @@ def bench_size(size: int, args, device) -> dict:
     ratios = [r / d for r, d in zip(ref_t, dev_t)]
     return {
         "size": size, "particles": n, "fluid": particle_counts(cfg)[0], "dx": cfg.dx,
-        "neighbours": neighbours, "grid_dims": list(grid.dims),
-        "sort_digit_passes": grid.digit_passes,
+        "neighbours": neighbours, "grid_dims": list(neighbour_grid.dims),
+        "sort_digit_passes": neighbour_grid.digit_passes,
         "device_step_s": dev, "device_steps_s": dev_t,
         "reference_step_s": refm, "reference_steps_s": ref_t,
         "grid_update_s": grid, "grid_share": grid / dev,

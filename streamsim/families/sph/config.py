@@ -1,7 +1,7 @@
 """SPH parameters: the ``[sph]`` scene table and the numbers derived from it.
 
 ``SPHConfig`` is what a scene file says (each field with its unit, default and
-check; ``from_table`` validates a TOML table). ``SPHParameters`` is what the
+check; the family's schema parses the scene's table). ``SPHParameters`` is what the
 kernels and the numpy reference use, derived once in float64 from a config, so
 device and reference agree on every constant. The order of ``TABLE`` is the
 order of the ``P[...]`` indices in kernels/sph.h (checked by the tests).
@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from streamsim.core.schema import between, ge, gt, meta, parse
+from streamsim.core.schema import between, ge, gt, meta
 
 Vec3 = tuple[float, float, float]
 
@@ -90,11 +90,6 @@ class SPHConfig:
             raise ValueError(f"boundary_layers: must be >= ceil(2 h/dx) = "
                              f"{math.ceil(2 * self.h_over_dx - 1e-9)} so walls give full "
                              f"kernel support, got {self.boundary_layers}")
-
-    @classmethod
-    def from_table(cls, table: dict, path: str) -> SPHConfig:
-        """Validate a plain dict (the ``[sph]`` TOML table) of file ``path``."""
-        return parse(cls, table, f"{path}: sph" if path else "sph")
 
     def replace(self, **kw) -> SPHConfig:
         vals = {f.name: getattr(self, f.name) for f in fields(self)}
