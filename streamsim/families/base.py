@@ -28,6 +28,11 @@ from pathlib import Path
 from streamsim.core.schema import parse, parse_tagged
 
 
+def table_ref(name: str) -> str:
+    """How a scene file writes table ``name``: ``[[forces]]`` for the arrays of tables."""
+    return f"[[{name}]]" if name in ("forces", "boundaries") else f"[{name}]"
+
+
 @dataclass(frozen=True)
 class Table:
     """One scene table of a family: a dataclass, or ``{type value: dataclass}`` picked by
@@ -75,7 +80,7 @@ class Family:
 
     def refuses(self, table: str) -> str:
         """Why a scene of this family cannot have ``table`` (one clause)."""
-        return f"a {self.name} scene takes no [{table}] table"
+        return f"a {self.name} scene takes no {table_ref(table)} table"
 
     def validate(self, scene) -> None:
         """Checks across tables, at load (SceneError naming the key, without the file)."""

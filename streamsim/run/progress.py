@@ -24,9 +24,6 @@ class Progress:
                             bar_format=None if integer else
                             "{l_bar}{bar}| {n:.4g}/{total:.4g} s [{elapsed}<{remaining}]")
 
-    def _fmt(self, x) -> str:
-        return f"{x:d}" if self.integer else f"{x:.4g}"
-
     def update(self, n, **info) -> None:
         self.done += n
         if self.bar is not None:
@@ -35,9 +32,13 @@ class Progress:
                 self.bar.set_postfix(info, refresh=False)
         elif not self.quiet and (self.done >= self.next_line or self.done >= self.total):
             rate = (self.done - self.start) / max(time.perf_counter() - self.t0, 1e-9)
-            per = f"{rate:.1f} {self.unit}s/s" if self.integer else f"{rate:.3g} s/s (simulated/wall)"
-            self.log(f"{self.unit} {self._fmt(self.done)}/{self._fmt(self.total)} "
-                     f"({100 * self.done / (self.total or 1):.0f}%), {per}")
+            share = f"({100 * self.done / (self.total or 1):.0f}%)"
+            if self.integer:
+                self.log(f"{self.unit} {self.done}/{self.total} {share}, "
+                         f"{rate:.1f} {self.unit}s/s")
+            else:
+                self.log(f"t = {self.done:.4g}/{self.total:.4g} {self.unit} {share}, "
+                         f"{rate:.3g} simulated {self.unit} per wall second")
             self.next_line = self.done + max(self.total / 10, 1e-300)
 
     def close(self):

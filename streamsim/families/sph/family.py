@@ -31,7 +31,7 @@ from streamsim.core.plan import Every, Plan
 from streamsim.core.stability import sph_dt_terms
 from streamsim.core.state import AttributeSpec
 from streamsim.errors import SceneError
-from streamsim.families.base import Cadence, Family, Table
+from streamsim.families.base import Cadence, Family, Table, table_ref
 from streamsim.families.sph.config import SPHConfig, SPHParameters
 from streamsim.families.sph.passes import (
     SPHDensity,
@@ -108,7 +108,7 @@ class SPHFamily(Family):
         if table == "render":
             return "SPH scenes are not rendered yet"
         return (f"an SPH scene is a fluid in a tank set up by the [sph] table; it takes no "
-                f"[{table}] table")
+                f"{table_ref(table)} table")
 
     def plan(self, scene, precision: str) -> Plan:
         config = sph_config(scene)
