@@ -26,7 +26,7 @@ def _positive_int(text):
 
 
 def _add_common(p):
-    p.add_argument("--backend", choices=("opencl", "numpy"), default="opencl",
+    p.add_argument("--backend", choices=("opencl", "numpy"), default=None,
                    help="opencl (default) or the numpy reference")
     p.add_argument("--precision", choices=("float32", "float64"), default=None,
                    help="arithmetic precision (default: the scene's, float32)")
@@ -35,24 +35,51 @@ def _add_common(p):
                         "(default: PYOPENCL_CTX, else PoCL CPU); see `streamsim devices`")
 
 
+def _inject_spec(text: str) -> tuple[int, int]:
+    step, _, index = text.partition(":")
+    try:
+        return int(step), int(index or 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be STEP[:INDEX] (integers), got {text!r}") \
+            from None
+
+
+def _default_out(scene_path: Path) -> Path:
+    """out/<scene name>; a name that is no plain folder name (``...toml`` -> "..") is not
+    used as one."""
+    name = scene_path.stem
+    if not name or name.strip(".") == "" or "/" in name:
+        name = "scene"
+    return Path("out") / name
+
+
 def cmd_run(args) -> int:
     from streamsim.core.scene import resolve_scene
-    from streamsim.run.runner import RunOptions, run_scene
-    inject = None
-    if args.inject_nan:
-        step, _, index = args.inject_nan.partition(":")
-        inject = (int(step), int(index or 0))
-    opts = RunOptions(steps=args.steps, dt=args.dt, backend=args.backend, precision=args.precision,
-                      device=args.device, seed=args.seed, render=args.render, video=args.video,
-                      width=args.width, height=args.height, inject_nan=inject,
-                      allow_unstable=args.allow_unstable)
+    from streamsim.run.runner import RESULT_OPTIONS, RunOptions, run_scene
+    opts = RunOptions(steps=args.steps, dt=args.dt, backend=args.backend or "opencl",
+                      precision=args.precision, device=args.device, seed=args.seed,
+                      render=args.render, video=args.video, width=args.width,
+                      height=args.height, inject_nan=args.inject_nan,
+                      allow_unstable=args.allow_unstable, force=args.force)
     if args.resume:
+        given = [f"--{name.replace('_', '-')}" for name in RESULT_OPTIONS
+                 if getattr(args, name) not in (None, False)]
+        given += ["a SCENE"] if args.scene else []
+        given += ["--out"] if args.out else []
+        given += ["--force"] if args.force else []
+        given += [f"--{n}" for n in ("render", "video", "width", "height")
+                  if getattr(args, n) not in (None, False)]
+        if given:
+            raise SceneError(f"--resume {args.resume}: continues the run with its own scene and "
+                             f"options; {', '.join(given)} cannot be given (only --steps, "
+                             "--quiet)")
         out = Path(args.resume)
     else:
         if args.scene is None:
-            raise StreamsimError("run: give a SCENE or --resume DIR")
+            raise SceneError("run: give a SCENE (a file or a bundled name: `streamsim list`) "
+                             "or --resume DIR")
         scene_path = resolve_scene(args.scene)
-        out = Path(args.out) if args.out else Path("out") / scene_path.stem
+        out = Path(args.out) if args.out else _default_out(scene_path)
     info = run_scene(None if args.resume else scene_path, out, opts, resume=bool(args.resume),
                      quiet=args.quiet, log=_log)
     if not args.quiet:
@@ -70,6 +97,7 @@ def cmd_plan(args) -> int:
     from streamsim.run.runner import RunOptions, apply_overrides
     scene = apply_overrides(load_scene(args.scene), RunOptions(precision=args.precision))
     plan = build_plan(scene, scene.precision)
+    args.backend = args.backend or "opencl"
     if args.backend not in plan.backends:
         raise SceneError(f"{scene.path}: --backend {args.backend}: {plan.backend_note}")
     description = plan.describe()
@@ -119,7 +147,10 @@ def cmd_scene_docs(args) -> int:
     text = scene_docs()
     if args.out:
         from streamsim.run.outputs import atomic_write_text
-        atomic_write_text(args.out, text)
+        try:
+            atomic_write_text(args.out, text)
+        except OSError as exc:
+            raise SceneError(f"--out {args.out}: cannot write: {exc.strerror or exc}") from None
     else:
         print(text)
     return 0
@@ -141,8 +172,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", metavar="FILE", help="also write a video (.mp4 or .gif)")
     p.add_argument("--width", type=int, help="frame width in pixels")
     p.add_argument("--height", type=int, help="frame height in pixels")
-    p.add_argument("--inject-nan", metavar="STEP[:INDEX]",
+    p.add_argument("--inject-nan", metavar="STEP[:INDEX]", type=_inject_spec,
                    help="testing aid: overwrite one particle's position with NaN after STEP")
+    p.add_argument("--force", action="store_true",
+                   help="clear --out first if it holds an earlier run")
     p.add_argument("--allow-unstable", action="store_true",
                    help="run even if the pre-run dt check finds the step unstable (it warns)")
     _add_common(p)
@@ -174,9 +207,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the run is so that it records 'interrupted' and stops cleanly."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated("SIGTERM")
+
+
 def main(argv=None) -> int:
+    import signal
     parser = build_parser()
     args = parser.parse_args(argv)
+    try:
+        if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+            signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:                       # not the main thread (e.g. inside a worker)
+        pass
     try:
         return args.func(args)
     except StreamsimError as exc:
@@ -185,9 +232,10 @@ def main(argv=None) -> int:
     except BrokenPipeError:                  # `streamsim plan x | head`: the reader left
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - no flush error at exit
         return 0
-    except KeyboardInterrupt:
-        _log("streamsim: interrupted (files on disk are complete: every write is atomic)")
-        return 130
+    except KeyboardInterrupt as exc:
+        _log(f"streamsim: interrupted ({exc or 'SIGINT'}; files on disk are complete: every "
+             "write is atomic, and --resume continues from the last snapshot)")
+        return 143 if isinstance(exc, Terminated) else 130
 
 
 if __name__ == "__main__":

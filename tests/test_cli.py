@@ -69,7 +69,7 @@ def test_resume_is_bitwise_identical_to_an_uninterrupted_run(tmp_path):
 
 def test_resume_without_snapshot_is_an_input_error(tmp_path, capsys):
     assert run_cli("run", "--resume", tmp_path) == 2
-    assert "not a streamsim output folder" in capsys.readouterr().err
+    assert "not a streamsim run folder" in capsys.readouterr().err
 
 
 def test_nan_mid_run_stops_with_exit_3_and_keeps_last_good_snapshot(tmp_path, capsys):

@@ -7,7 +7,7 @@ from scenes_for_tests import scene_dict
 from streamsim.core.device import Device, find_device, list_devices
 from streamsim.core.scene import scene_from_dict
 from streamsim.core.simulation import Simulation
-from streamsim.errors import DeviceError
+from streamsim.errors import DeviceError, SceneError
 
 
 def test_default_is_pocl_cpu(monkeypatch):
@@ -39,9 +39,10 @@ def test_float64_without_fp64_is_refused(device):
 
 def test_more_particles_than_memory_is_refused_before_allocating(device):
     d = scene_dict()
-    d["particles"]["count"] = 2 ** 33          # 8G particles: ~400 GiB of state
-    # refused by the size check, before the initial state (hundreds of GiB on the host)
-    with pytest.raises(DeviceError, match="state needs"):
+    d["particles"]["count"] = 2 ** 31 - 1      # the largest count: ~100 GiB of host arrays
+    # refused by the memory budget, before the initial state is made (streamsim/core/memory.py)
+    with pytest.raises(SceneError, match=r"particles.count: 2147483647 particles need about "
+                                         r"[0-9.]+ GiB of host memory"):
         Simulation(scene_from_dict(d), device=device)
 
 

@@ -115,7 +115,7 @@ def test_run_without_render_never_imports_moderngl(small_fountain, tmp_path):
 
 def test_missing_egl_is_exit_2_with_one_line(small_fountain, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("GLCONTEXT_LINUX_LIBEGL", "/nonexistent/libEGL.so.1")
-    assert run_cli("run", small_fountain, "--steps", 3, "--out", tmp_path, "--render") == 2
+    assert run_cli("run", small_fountain, "--steps", 3, "--out", tmp_path / "o", "--render") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("streamsim: error: rendering needs headless OpenGL 3.3 through EGL")
     assert not any("Traceback" in line for line in err)
@@ -129,10 +129,10 @@ def test_plan_shows_the_render_pass_only_with_render(small_fountain, capsys):
 
 
 def test_bad_render_options_are_exit_2(small_fountain, tmp_path, capsys):
-    assert run_cli("run", small_fountain, "--steps", 1, "--out", tmp_path, "--render",
+    assert run_cli("run", small_fountain, "--steps", 1, "--out", tmp_path / "o", "--render",
                    "--width", 5) == 2
     assert "--width: must be in [16, 8192], got 5" in capsys.readouterr().err
-    assert run_cli("run", small_fountain, "--steps", 1, "--out", tmp_path, "--video",
+    assert run_cli("run", small_fountain, "--steps", 1, "--out", tmp_path / "o", "--video",
                    "a.avi") == 2
     assert "--video: must end in .mp4 or .gif" in capsys.readouterr().err
 

@@ -56,6 +56,9 @@ inline vec3 vec3_cross(vec3 a, vec3 b) {
 // P[k], P[k+1], P[k+2], the same in every lane
 #define VEC3_PARAM(P, k) vec3_make((realv)((P)[(k)]), (realv)((P)[(k) + 1]), (realv)((P)[(k) + 2]))
 
+// all three components finite, as a lane mask: x - x is 0 unless x is NaN or +-Inf
+#define FINITE3(p) ((((p).x - (p).x) == R(0.0)) & (((p).y - (p).y) == R(0.0)) & \
+                    (((p).z - (p).z) == R(0.0)))
 #if LANES == 1
 #define SQRTV(x) SQRT(x)
 #define FLOORV(x) FLOOR(x)
@@ -90,6 +93,9 @@ LANE_ANY_HALVES(long8, long4) LANE_ANY_HALVES(long16, long8)
 #define MUL_HI(a, b) __builtin_convertvector((__builtin_convertvector((uintv)(a), ulongv) \
                                               * __builtin_convertvector((b), ulongv)) >> 32, uintv)
 #endif
+// all three components finite, as a lane mask: x - x is 0 unless x is NaN or +-Inf
+#define FINITE3(p) ((((p).x - (p).x) == R(0.0)) & (((p).y - (p).y) == R(0.0)) & \
+                    (((p).z - (p).z) == R(0.0)))
 // lanes where the mask (a comparison of reals) holds take a, the others b, bit for bit
 // (no arithmetic: safe when b or a is Inf or NaN in the lanes not taken)
 #define VEC3_SELECT(mask, a, b) vec3_make((mask) ? (a).x : (b).x, (mask) ? (a).y : (b).y, \

@@ -1,7 +1,9 @@
 // emit.h: rebirth. A particle whose age has reached its lifetime (or an
 // unborn one, lifetime 0, whose age has reached 0) is born again at the
 // same index: position from the emitter shape, velocity in a cone, a new
-// lifetime. Draws are Philox(counter = (id, births, block, 0), key = seed).
+// lifetime. A particle whose position or velocity is not finite is never reborn:
+// it keeps its NaN/Inf, so the run's finite check (at every output event) sees
+// the blow-up instead of a clean rebirth hiding it. Draws are Philox(counter = (id, births, block, 0), key = seed).
 // Emitter parameters (laid out by streamsim/params.py, bases precomputed):
 //   P_EMITTER + 0: centre(3)  3: t1(3)  6: t2(3)  9: radius  10: size(3)
 //   13: direction(3)  16: d1(3)  19: d2(3)  22: cos(half angle)
@@ -32,7 +34,8 @@ ALWAYS_INLINE void emit_particle(uintv id, vec3 *x, vec3 *v, vec3 *c, realv *age
 
 void emit_due(uintv id, vec3 *x, vec3 *v, vec3 *c, realv *age, realv *life, uintv *births,
               __constant real *P, uint2 key) {
-    const realv due = WEIGHT(*age >= *life);
+    // finite iff x - x == 0 (Inf - Inf and NaN - NaN are NaN): a compare, no call
+    const realv due = WEIGHT((*age >= *life) & FINITE3(*x) & FINITE3(*v));
     const int o = P_EMITTER;
     philox_words r0 = philox4x32_10((philox_words){id, *births, (uintv)0u, (uintv)0u}, key);
     philox_words r1 = philox4x32_10((philox_words){id, *births, (uintv)1u, (uintv)0u}, key);
@@ -68,7 +71,7 @@ void emit_due(uintv id, vec3 *x, vec3 *v, vec3 *c, realv *age, realv *life, uint
                         vec3_scale(sin_t * sv, VEC3_PARAM(P, o + 19)));
     vec3 born_v = vec3_scale(P[o + 23] + (P[o + 24] - P[o + 23]) * u5, dir);
     realv born_life = P[o + 25] + (P[o + 26] - P[o + 25]) * u6;
-    // a select, not a blend: a runaway particle (Inf, NaN) is reborn clean
+    // a select, not a blend: exact for signed zeros (numpy's np.where alike)
 #define DUE (due > R(0.0))
     *x = VEC3_SELECT(DUE, born_x, *x);
     *v = VEC3_SELECT(DUE, born_v, *v);

@@ -116,6 +116,11 @@ class Device:
         if precision == "float64" and not self.info.fp64:
             raise DeviceError(f"device {self.info.name!r} has no fp64 support; use --precision float32")
 
+    @property
+    def is_cpu(self) -> bool:
+        """A CPU device (PoCL): its buffers live in the host's memory."""
+        return bool(self.cl_device.type & cl.device_type.CPU)
+
     def check_memory(self, nbytes_total: int, largest_buffer: int) -> None:
         """Refuse before allocating when the state cannot fit (checked, not attempted)."""
         if largest_buffer > self.info.max_alloc or nbytes_total > self.info.global_mem:

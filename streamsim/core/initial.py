@@ -35,14 +35,26 @@ def lattice(count: int, lo, hi) -> np.ndarray:
     return grid[:count]
 
 
+def _regular_file(path: Path, where: str) -> None:
+    """A FIFO, a device (/dev/stdin) or a folder would hang or fail deep inside zipfile."""
+    if not path.exists():
+        raise SceneError(f"{where}: no such file {str(path)!r}")
+    if not path.is_file():
+        raise SceneError(f"{where}: {str(path)!r} is not a regular file")
+
+
 def load_npz(path: Path, where: str) -> dict[str, np.ndarray]:
+    import zipfile
+    import zlib
+    npz_header(path, where)                  # shapes first: a bad or huge file stops here
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise SceneError(f"{where}: no such file {str(path)!r}") from None
-    except (ValueError, OSError) as exc:
-        raise SceneError(f"{where}: cannot read {str(path)!r} as .npz: {exc}") from None
+    except (ValueError, OSError, EOFError, KeyError, TypeError, zipfile.BadZipFile,
+            zlib.error) as exc:
+        raise SceneError(f"{where}: cannot read {str(path)!r} as .npz: "
+                         f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") \
+            from None
     out = {}
     for name in ("position", "velocity"):
         if name not in arrays:
@@ -77,6 +89,7 @@ def scene_file(scene: Scene) -> Path:
 def npz_header(path: Path, where: str) -> dict[str, tuple]:
     """{array name: shape} of an .npz, from the members' .npy headers alone (no data read)."""
     import zipfile
+    _regular_file(path, where)
     shapes = {}
     try:
         with zipfile.ZipFile(path) as z:
@@ -91,8 +104,12 @@ def npz_header(path: Path, where: str) -> dict[str, tuple]:
                 shapes[info.filename[:-4]] = tuple(shape)
     except FileNotFoundError:
         raise SceneError(f"{where}: no such file {str(path)!r}") from None
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise SceneError(f"{where}: cannot read {str(path)!r} as .npz: {exc}") from None
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+        hint = " (a .npz is a zip of .npy arrays: np.savez)" if isinstance(
+            exc, zipfile.BadZipFile) else ""
+        raise SceneError(f"{where}: cannot read {str(path)!r} as .npz: "
+                         f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+                         f"{hint}") from None
     if "position" not in shapes:
         raise SceneError(f"{where}: {path.name} has no array 'position'")
     return shapes

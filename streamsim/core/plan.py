@@ -79,6 +79,7 @@ class Plan:
     backends: tuple[str, ...] = BACKENDS
     backend_note: str = ""                   # why a backend is missing
     scratch_bytes: int = 0                   # device scratch beside the state (estimate)
+    size_key: str = "particles.count"        # the scene key that sets n (memory refusals)
     # every particle's mass when masses are equal and not the scene's particles.mass
     # (an N-body generator's M / N); per-body masses are the constant attribute "mass"
     mass_each: float | None = None
@@ -169,6 +170,10 @@ def format_plan(plan: dict) -> str:
 
 
 def build_plan(scene, precision: str | None = None) -> Plan:
-    """The plan of ``scene`` from its family (pure: nothing is compiled or run)."""
+    """The plan of ``scene`` from its family (pure: nothing is compiled or run), after
+    checking that every number of the scene fits the run's precision."""
+    from streamsim.core.scene import check_representable
     from streamsim.families.registry import family_of
-    return family_of(scene).plan(scene, precision or scene.precision)
+    precision = precision or scene.precision
+    check_representable(scene, precision)
+    return family_of(scene).plan(scene, precision)

@@ -178,8 +178,8 @@ LAYOUTS = ("emitter", "lattice", "random_box", "random_sphere", "disc", "file")
 @dataclass(frozen=True, kw_only=True)
 class Particles:
     """How many particles and where they start."""
-    count: int = meta(0, doc="number of particles (taken from the file for layout = file)",
-                      check=ge(0))
+    count: int = meta(0, doc="number of particles (taken from the file for layout = file; "
+                      "ids are uint32 on the device)", check=between(0, 2**31 - 1))
     layout: str = meta("", doc="initial positions; default: emitter if there is one, else random_box",
                        allowed=("",) + LAYOUTS)
     min: Vec3 = meta((-1.0, -1.0, -1.0), doc="lower corner (lattice, random_box)", unit="m")
@@ -270,7 +270,8 @@ class Scene:
 class _Top:
     """Top-level keys."""
     description: str = meta(doc="one line shown by `streamsim list`")
-    seed: int = meta(0, doc="seed of every random draw (initial state, emitter)", check=ge(0))
+    seed: int = meta(0, doc="seed of every random draw (initial state, emitter; the 64-bit "
+                     "Philox key)", check=between(0, 2**64 - 1))
     precision: str = meta("float32", doc="arithmetic precision (the CLI's --precision overrides)",
                           allowed=("float32", "float64"))
     integrator: str = meta("symplectic_euler", doc="time integrator (see docs/ARCHITECTURE.md)")
@@ -339,6 +340,40 @@ def scene_from_dict(data: dict, path: str = "<scene>") -> Scene:
         raise SceneError(f"{path}: {exc}") from None
 
 
+def check_representable(scene: Scene, precision: str) -> None:
+    """Every number of the scene must be a normal number of the run's precision (or 0):
+    a float32 run cannot hold particles.max = 1e308 (it becomes inf before the first
+    step) or a softening of 1e-45 (zero). SceneError names the file and the key."""
+    import numpy as np
+    info = np.finfo(np.float32 if precision == "float32" else np.float64)
+    lo, hi = float(info.smallest_normal), float(info.max)
+
+    def walk(value, where):
+        if isinstance(value, bool) or value is None or isinstance(value, str):
+            return
+        if isinstance(value, float):
+            if value != 0 and not lo <= abs(value) <= hi:
+                other = " (a float64 run can: --precision float64)" if precision == "float32" \
+                    and 2.3e-308 <= abs(value) <= 1.7e308 else ""
+                raise SceneError(f"{scene.path}: {where}: {value!r} is not a normal {precision} "
+                                 f"number ({lo:.3g} <= |x| <= {hi:.3g}){other}")
+        elif isinstance(value, (tuple, list)):
+            for i, v in enumerate(value):
+                walk(v, f"{where}[{i}]")
+        elif isinstance(value, Mapping):
+            for k, v in value.items():
+                walk(v, join(where, k))
+        elif dataclasses.is_dataclass(value):
+            for f in dataclasses.fields(value):
+                walk(getattr(value, f.name), join(where, f.name))
+
+    for f in dataclasses.fields(scene):
+        if f.name == "tables":
+            walk(scene.tables, "")
+        elif f.name not in ("path", "description"):
+            walk(getattr(scene, f.name), f.name)
+
+
 def load_scene(path) -> Scene:
     """Read and validate a scene file, or a bundled scene by name (``load_scene("box")``);
     every error is one line naming the file and key."""
@@ -356,6 +391,10 @@ def load_scene(path) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: TOML syntax error: {exc}") from None
+    except ValueError as exc:            # e.g. an integer literal of more than 4300 digits
+        raise SceneError(f"{path}: unreadable TOML value: {str(exc).splitlines()[0]}") from None
+    except RecursionError:
+        raise SceneError(f"{path}: TOML nested too deeply to read") from None
     return scene_from_dict(data, str(path))
 
 

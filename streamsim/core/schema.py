@@ -33,27 +33,32 @@ def meta(default=_MISSING, *, doc: str, unit: str = "", check: Callable | None =
 # --- checks: each returns None when fine, else the complaint ------------------
 def ge(lo):
     def check(v):
-        return None if v >= lo else f"must be >= {lo}, got {v!r}"
+        return None if v >= lo else f"must be >= {lo}, got {_short(v)}"
     check.text = f">= {lo}"
     return check
 
 
 def gt(lo):
     def check(v):
-        return None if v > lo else f"must be > {lo}, got {v!r}"
+        return None if v > lo else f"must be > {lo}, got {_short(v)}"
     check.text = f"> {lo}"
     return check
 
 
 def between(lo, hi):
     def check(v):
-        return None if lo <= v <= hi else f"must be in [{lo}, {hi}], got {v!r}"
+        return None if lo <= v <= hi else f"must be in [{lo}, {hi}], got {_short(v)}"
     check.text = f"[{lo}, {hi}]"
     return check
 
 
 def nonzero_vector(v):
-    return None if any(c != 0 for c in v) else f"must be a non-zero vector, got {list(v)!r}"
+    # the vector is normalised on load: its length must be a normal float64 number
+    # (a length of 1e-200 squares to 0, 1e200 to inf, and the direction is lost)
+    norm2 = sum(c * c for c in v)
+    if not (1e-290 < norm2 < 1e290):
+        return f"must be a non-zero vector of normal length, got {list(v)!r}"
+    return None
 
 
 nonzero_vector.text = "non-zero"
@@ -119,27 +124,33 @@ def _coerce(value, tp, where: str):
         return _coerce(value, args[0], where)
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            _fail(where, f"must be {_type_name(tp)}, got {value!r}")
-        value = float(value)
+            _fail(where, f"must be {_type_name(tp)}, got {_short(value)}")
+        try:
+            value = float(value)
+        except OverflowError:
+            _fail(where, f"must be a finite number, got an integer of {len(str(abs(value)))} "
+                  "digits")
         if not math.isfinite(value):
             _fail(where, f"must be finite, got {value!r}")
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            _fail(where, f"must be {_type_name(tp)}, got {value!r}")
+            _fail(where, f"must be {_type_name(tp)}, got {_short(value)}")
+        if not -2**64 < value < 2**64:
+            _fail(where, f"must be an integer of at most 64 bits, got {_short(value)}")
         return value
     if tp is bool:
         if not isinstance(value, bool):
-            _fail(where, f"must be {_type_name(tp)}, got {value!r}")
+            _fail(where, f"must be {_type_name(tp)}, got {_short(value)}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            _fail(where, f"must be {_type_name(tp)}, got {value!r}")
+            _fail(where, f"must be {_type_name(tp)}, got {_short(value)}")
         return value
     if origin is tuple:
         args = typing.get_args(tp)
         if not isinstance(value, list):
-            _fail(where, f"must be {_type_name(tp)}, got {value!r}")
+            _fail(where, f"must be {_type_name(tp)}, got {_short(value)}")
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_coerce(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
         if len(value) != len(args):
@@ -153,7 +164,7 @@ def _coerce(value, tp, where: str):
 def parse(cls, table, where: str):
     """Build dataclass ``cls`` from a TOML table; ``where`` is 'file: key.path'."""
     if not isinstance(table, dict):
-        _fail(where, f"must be a table, got {table!r}")
+        _fail(where, f"must be a table, got {_short(table)}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")}
     for key in table:
@@ -171,7 +182,7 @@ def parse(cls, table, where: str):
             _fail(sub, "is required")
         md = f.metadata
         if md.get("allowed") and value not in md["allowed"]:
-            _fail(sub, f"must be one of {', '.join(map(str, md['allowed']))}; got {value!r}")
+            _fail(sub, f"must be one of {', '.join(map(str, md['allowed']))}; got {_short(value)}")
         if md.get("check") and value is not None:
             complaint = md["check"](value)
             if complaint:

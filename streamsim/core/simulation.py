@@ -21,9 +21,10 @@ import numpy as np
 import pyopencl as cl
 
 from streamsim.core.device import Device, get_device
+from streamsim.core.memory import check_budget
 from streamsim.core.passes.base import StepUniforms
 from streamsim.core.passes.local import LocalPass
-from streamsim.core.plan import BACKENDS, Plan, PlanDescription
+from streamsim.core.plan import BACKENDS, Plan, PlanDescription, build_plan
 from streamsim.core.scene import Scene, load_scene
 from streamsim.core.state import DeviceState
 from streamsim.errors import DeviceError, NumericalError, SceneError
@@ -135,19 +136,17 @@ class Simulation:
             precision = "float64" if backend == "numpy" else scene.precision
         self.scene, self.backend_name, self.precision = scene, backend, precision
         self.family = family_of(scene)
-        self.plan = self.family.plan(scene, precision)
+        self.plan = build_plan(scene, precision)
         if backend not in self.plan.backends:
             raise SceneError(f"{scene.path}: --backend {backend}: {self.plan.backend_note}")
         self.n = self.plan.n
         if backend == "opencl":
-            # Device checks (fp64, memory for the count the plan holds) come before any
-            # allocation, host or device.
             self.device = device if isinstance(device, Device) else get_device(device)
             self.device.check_precision(precision)
-            total, largest = DeviceState.nbytes(self.n, self.plan.attributes, precision)
-            self.device.check_memory(total + self.plan.scratch_bytes, largest)
         else:
             self.device = None
+        # the memory budget, host and device, before any allocation (streamsim/core/memory.py)
+        check_budget(self.plan, backend, self.device)
         initial = self.plan.initial_state()
         if initial["position"].shape[0] != self.n:
             raise SceneError(f"{scene.path}: the initial state has {initial['position'].shape[0]} "

@@ -57,6 +57,12 @@ class RunOptions:
     height: int | None = None
     inject_nan: tuple[int, int] | None = None   # (step, particle): a test aid, see docs/SCENES.md
     allow_unstable: bool = False                # the pre-run dt check warns instead of refusing
+    force: bool = False                         # clear an earlier run's folder first
+
+
+# options that shape the results: fixed when a run starts, refused on --resume
+RESULT_OPTIONS = ("dt", "backend", "precision", "device", "seed", "inject_nan",
+                  "allow_unstable")
 
 
 def apply_overrides(scene: Scene, opts: RunOptions) -> Scene:
@@ -91,6 +97,52 @@ def last_snapshot(out: Path) -> Path | None:
     return snaps[-1] if snaps else None
 
 
+def scene_hash(scene: Scene, opts: RunOptions) -> str:
+    """A hash of what determines a run's results: the resolved scene (its run length
+    aside, which --steps may extend on resume) and the backend."""
+    import hashlib
+    import json
+    d = scene.to_dict()
+    d.pop("path", None)
+    if d.get("time"):
+        d["time"] = dict(d["time"], steps=None)
+    text = json.dumps({"scene": d, "backend": opts.backend}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def verified_snapshot(path: Path, sim, expected_hash: str | None) -> dict:
+    """The snapshot's arrays, each checked (readable, every attribute of the plan with its
+    shape and kind, a step that matches the file name, finite values, the run's scene
+    hash); SceneError saying what is wrong otherwise."""
+    import zipfile
+    import zlib
+    try:
+        data = read_npz(path)
+    except (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+        raise SceneError(f"unreadable ({type(exc).__name__}: {exc})") from None
+    for key in ("step", "time"):
+        if key not in data or data[key].shape != () or data[key].dtype.kind not in "iuf":
+            raise SceneError(f"no scalar {key!r}")
+    step = int(data["step"])
+    if step < 0 or path.name != snapshot_name(step):
+        raise SceneError(f"its step {step} does not match its name")
+    if expected_hash is not None and str(data.get("scene_hash", "")) != expected_hash:
+        raise SceneError("taken from another scene or options (scene hash differs)")
+    for spec in sim.plan.attributes:
+        a = data.get(spec.name)
+        if a is None:
+            raise SceneError(f"lacks {spec.name!r}")
+        if a.shape != spec.shape(sim.n) or a.dtype.kind not in ("f" if spec.kind == "real"
+                                                                 else "u"):
+            raise SceneError(f"{spec.name!r} has {a.dtype} {a.shape}, the run "
+                             f"{spec.shape(sim.n)}")
+        if a.dtype.kind == "f" and not np.isfinite(a).all():
+            raise SceneError(f"{spec.name!r} is not finite")
+    if sim.plan.adaptive and ("dt" not in data or not float(data["dt"]) > 0):
+        raise SceneError("no positive 'dt' (the adaptive step needs it)")
+    return data
+
+
 def library_versions() -> dict:
     import pyopencl
     versions = {"streamsim": __version__, "python": platform.python_version(),
@@ -111,6 +163,7 @@ class Run:
     quiet: bool = False
     log: object = print
     rows: list = field(default_factory=list)
+    hash: str | None = None
 
     def build(self) -> None:
         """Make the simulation (device checks, compile); nothing is written yet."""
@@ -152,18 +205,41 @@ class Run:
                  for r in (before, row)]
         return index[1] > index[0]
 
+    def _newest_intact_snapshot(self) -> tuple[dict, Path]:
+        snaps = sorted((self.out / SNAPSHOT_DIR).glob("snap_*.npz"), reverse=True)
+        if not snaps:
+            raise SceneError(f"{self.out}: nothing to resume (no snapshot in {SNAPSHOT_DIR}/)")
+        for snap in snaps:
+            try:
+                return verified_snapshot(snap, self.sim, self.hash), snap
+            except SceneError as exc:
+                self.log(f"warning: {snap}: {exc}; trying the one before")
+        raise SceneError(f"{self.out}: no intact snapshot to resume from (all {len(snaps)} "
+                         "damaged: see the warnings)")
+
+    def _rows_up_to(self, step: int) -> list[dict]:
+        path = self.out / "diagnostics.csv"
+        if not path.exists():
+            return []
+        try:
+            rows = read_csv(path)
+            kept = [r for r in rows if int(r["step"]) <= step]
+            if kept and int(kept[0]["step"]) != 0:
+                raise ValueError("its first row is not step 0")
+            for r in kept:
+                float(r["time"])
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
+            raise SceneError(f"{path}: damaged ({type(exc).__name__}: {exc}); the run "
+                             "cannot be resumed bit for bit") from None
+        return kept
+
     def start(self, resume: bool) -> None:
         self.snapshots = self.out / SNAPSHOT_DIR
         sim = self.sim
         if resume:
-            snap = last_snapshot(self.out)
-            if snap is None:
-                raise SceneError(f"{self.out}: nothing to resume (no snapshot in {SNAPSHOT_DIR}/)")
-            data = read_npz(snap)
+            data, snap = self._newest_intact_snapshot()
             sim.restore(data, int(data["step"]), time=data.get("time"), dt=data.get("dt"))
-            self.rows = [r for r in read_csv(self.out / "diagnostics.csv")
-                         if int(r["step"]) <= sim.steps_done] \
-                if (self.out / "diagnostics.csv").exists() else []
+            self.rows = self._rows_up_to(sim.steps_done)
             if len(self.rows) > 1 and not self._due_by_cadence(self.rows[-2], self.rows[-1]):
                 self.rows.pop()       # written only because the last run ended there
             self.log(f"resuming from {snap.name} (step {sim.steps_done}, t = {sim.time:.6g})")
@@ -181,7 +257,7 @@ class Run:
         saved = {k: v for k, v in arrays.items() if k in sim.plan_attribute_names()}
         extra = {"dt": sim.dt} if sim.plan.adaptive else {}
         write_npz(self.snapshots / snapshot_name(sim.steps_done), saved, step=sim.steps_done,
-                  time=sim.time, **extra)
+                  time=sim.time, scene_hash=self.hash, **extra)
 
     def write_diagnostics(self) -> None:
         write_csv(self.out / "diagnostics.csv", self.sim.plan.diagnostic_columns, self.rows)
@@ -261,7 +337,8 @@ class Run:
 def run_json(run: Run, status: str, timings: dict | None, renderer=None) -> dict:
     sim = run.sim
     info = {"status": status, "scene_file": run.scene.path, "family": run.scene.family,
-            "scene": run.scene.to_dict(), "options": dataclasses.asdict(run.opts),
+            "scene_hash": run.hash, "scene": run.scene.to_dict(),
+            "options": dataclasses.asdict(run.opts),
             "backend": sim.backend_name, "precision": sim.precision, "particles": sim.n,
             "steps_done": sim.steps_done, "time": sim.time,
             "device": dataclasses.asdict(sim.device.info) if sim.device else None,
@@ -276,53 +353,129 @@ def run_json(run: Run, status: str, timings: dict | None, renderer=None) -> dict
     return info
 
 
+# run.json's options: the JSON types each may have (type() exactly: a bool is no int)
+OPTION_TYPES = {"steps": (int, None), "dt": (float, int, None), "backend": (str,),
+                "precision": (str, None), "device": (str, None), "seed": (int, None),
+                "render": (bool,), "video": (str, None), "width": (int, None),
+                "height": (int, None), "inject_nan": (list, None), "allow_unstable": (bool,),
+                "force": (bool,)}
+
+
+def read_run_json(out: Path) -> dict:
+    """run.json of a run folder, checked: a table with the scene file, the scene hash and
+    options of the known names and types; SceneError naming the file otherwise."""
+    import json
+    path = out / "run.json"
+    if not path.exists() or not (out / "scene.toml").exists():
+        raise SceneError(f"{out}: not a streamsim run folder (no run.json / scene.toml)")
+    try:
+        meta = read_json(path)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise SceneError(f"{path}: damaged ({type(exc).__name__}); cannot resume") from None
+    options = meta.get("options") if isinstance(meta, dict) else None
+    if not isinstance(options, dict) or not isinstance(meta.get("scene_file"), str):
+        raise SceneError(f"{path}: damaged (no options or scene_file); cannot resume")
+    for name, value in options.items():
+        types = OPTION_TYPES.get(name)
+        if types is None:
+            raise SceneError(f"{path}: damaged (unknown option {name!r}); cannot resume")
+        plain = type(value) in types or (value is None and None in types)
+        if not plain:
+            raise SceneError(f"{path}: damaged (options.{name} = {str(value)[:40]}); "
+                             "cannot resume")
+    inject = options.get("inject_nan")
+    if inject is not None and not (len(inject) == 2 and all(type(v) is int for v in inject)):
+        raise SceneError(f"{path}: damaged (options.inject_nan); cannot resume")
+    return meta
+
+
+def _check_inject(scene: Scene, opts: RunOptions, run: Run) -> None:
+    if opts.inject_nan is None:
+        return
+    step, index = opts.inject_nan
+    if scene.family == "kinematic":
+        raise SceneError(f"{scene.path}: --inject-nan: a kinematic scene's state is a formula "
+                         "of t, recomputed every step; there is no state to corrupt")
+    if step < 1:
+        raise SceneError(f"--inject-nan: STEP must be >= 1, got {step}")
+    if not 0 <= index < run.sim.n:
+        raise SceneError(f"--inject-nan: INDEX must be in [0, {run.sim.n}), got {index}")
+    if run.cadence.steps is not None and step > run.cadence.steps:
+        raise SceneError(f"--inject-nan: STEP {step} is after the run's last step "
+                         f"{run.cadence.steps}")
+
+
 def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bool = False,
               log=print) -> dict:
-    """Run (or resume) a scene into ``out``; returns run.json's content."""
+    """Run (or resume) a scene into ``out``; returns run.json's content.
+
+    The folder is locked for the run's life (run/folder.py). run.json is written when
+    stepping starts (status "running") and again when the run ends: "finished",
+    "failed: ..." or "interrupted: ..."."""
+    from streamsim.run.folder import RunFolder
     out = Path(out)
-    if resume:
-        meta = read_json(out / "run.json") if (out / "run.json").exists() else None
-        if meta is None or not (out / "scene.toml").exists():
-            raise SceneError(f"{out}: not a streamsim output folder (no run.json / scene.toml)")
-        saved = RunOptions(**{k: (tuple(v) if isinstance(v, list) else v)
-                              for k, v in meta["options"].items()})
-        if opts.steps is not None:
-            saved.steps = opts.steps
-        opts = saved
-        scene = apply_overrides(load_scene(out / "scene.toml"), opts)
-        scene = scene.replace(path=meta["scene_file"])
-    else:
-        src = Path(scene_path)
-        scene = apply_overrides(load_scene(src), opts)
-    family = family_of(scene)
-    # The pre-run dt check (the family's check_dt): an unstable step is refused (exit 2)
-    # with the dt to use, before anything is built or written; --allow-unstable warns.
-    for warning in family.check_dt(scene, strict=not opts.allow_unstable):
-        log(f"warning: {warning}")
-    if opts.render or opts.video:
-        refusal = family.render_refusal(scene)
-        if refusal:
-            raise SceneError(f"{scene.path}: --render: {refusal}")
-    if not resume:
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "scene.toml", src.read_text(encoding="utf-8"))
-    run = Run(scene, out, opts, quiet=quiet, log=log)
-    run.build()
-    renderer = None
-    if opts.render or opts.video:     # before anything is written: a missing EGL leaves no debris
-        from streamsim.render.job import RenderJob
-        renderer = RenderJob.for_run(run)
-    run.start(resume)
-    first_step = run.sim.steps_done
-    write_json(out / "run.json", run_json(run, "running", None))
+    folder = RunFolder.claim(out, resume=True) if resume else None
     try:
-        timings = run.execute(renderer)
-    except NumericalError as exc:
-        write_json(out / "run.json", run_json(run, f"failed: {exc}", None))
-        raise
-    timings["first_step"] = first_step
-    if renderer is not None:
-        renderer.finish()
-    info = run_json(run, "finished", timings, renderer)
-    write_json(out / "run.json", info)
-    return info
+        if resume:
+            meta = read_run_json(out)
+            saved = RunOptions(**{k: (tuple(v) if isinstance(v, list) else v)
+                                  for k, v in meta["options"].items()})
+            if opts.steps is not None:
+                saved.steps = opts.steps
+            saved.force = False
+            opts = saved
+            scene = apply_overrides(load_scene(out / "scene.toml"), opts)
+            scene = scene.replace(path=meta["scene_file"])
+            expected = meta.get("scene_hash")
+            if expected is not None and scene_hash(scene, opts) != expected:
+                raise SceneError(f"{out}/scene.toml: changed since the run started (its hash "
+                                 f"is not run.json's); --resume continues only the run as it "
+                                 "was started")
+        else:
+            src = Path(scene_path)
+            scene = apply_overrides(load_scene(src), opts)
+        family = family_of(scene)
+        # The pre-run dt check (the family's check_dt): an unstable step is refused (exit 2)
+        # with the dt to use, before anything is built or written; --allow-unstable warns.
+        for warning in family.check_dt(scene, strict=not opts.allow_unstable):
+            log(f"warning: {warning}")
+        if opts.render or opts.video:
+            refusal = family.render_refusal(scene)
+            if refusal:
+                raise SceneError(f"{scene.path}: --render: {refusal}")
+        run = Run(scene, out, opts, quiet=quiet, log=log, hash=scene_hash(scene, opts))
+        run.build()                   # device checks, memory budget, compile: nothing written
+        _check_inject(scene, opts, run)
+        if not resume:
+            folder = RunFolder.claim(out, resume=False, force=opts.force)
+        renderer = None
+        if opts.render or opts.video:  # before anything is written: a missing EGL leaves no debris
+            from streamsim.render.job import RenderJob
+            renderer = RenderJob.for_run(run)
+        if not resume:
+            atomic_write_text(out / "scene.toml", src.read_text(encoding="utf-8"))
+        run.start(resume)
+        first_step = run.sim.steps_done
+        write_json(out / "run.json", run_json(run, "running", None))
+        try:
+            timings = run.execute(renderer)
+        except NumericalError as exc:
+            write_json(out / "run.json", run_json(run, f"failed: {exc}", None))
+            raise
+        except KeyboardInterrupt as exc:
+            why = str(exc) or "SIGINT"
+            write_json(out / "run.json", run_json(run, f"interrupted: {why}", None))
+            raise
+        except Exception as exc:
+            write_json(out / "run.json", run_json(run, f"failed: {type(exc).__name__}: {exc}",
+                                                  None))
+            raise
+        timings["first_step"] = first_step
+        if renderer is not None:
+            renderer.finish()
+        info = run_json(run, "finished", timings, renderer)
+        write_json(out / "run.json", info)
+        return info
+    finally:
+        if folder is not None:
+            folder.release()

@@ -152,7 +152,9 @@ class LocalReference:
     # --- emit.h ------------------------------------------------------------------------
     def emit(self, x, v, c, age, life, births, seed):
         P, d, r = self.P, self.d, self.r
-        reborn = np.flatnonzero(age >= life)
+        # a non-finite particle is never reborn (emit.h): the finite check must see it
+        finite = np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1)
+        reborn = np.flatnonzero((age >= life) & finite)
         if reborn.size == 0:
             return x, v, c, age, life, births
         x, v, c, age, life, births = (a.copy() for a in (x, v, c, age, life, births))

@@ -213,7 +213,8 @@ class NBodyFamily(Family):
                     family=self.name, integrator=scene.integrator, dt=scene.time.dt,
                     initial_state=initial, diagnostics=diagnostics,
                     diagnostic_columns=list(BASE_COLUMNS) + list(DIAGNOSTIC_COLUMNS),
-                    mass_each=mass_each)
+                    mass_each=mass_each, size_key="particles.file"
+                    if scene.particles.layout == "file" and g is None else "particles.count")
 
     def check_dt(self, scene, strict: bool = True) -> list[str]:
         """Stability of a bound pair through each other's softened core, the softening

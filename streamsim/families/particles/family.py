@@ -66,7 +66,9 @@ class Particles(Family):
         notes.append(LANES_NOTE)
         return Plan(scene, precision, particle_count(scene), attributes, passes, notes,
                     family=self.name, integrator=scene.integrator, dt=scene.time.dt,
-                    initial_state=lambda: initial_state(scene))
+                    initial_state=lambda: initial_state(scene),
+                    size_key="particles.file" if scene.particles.layout == "file"
+                    else "particles.count")
 
     def check_dt(self, scene, strict: bool = True) -> list[str]:
         return check_fixed_dt(scene, strict)

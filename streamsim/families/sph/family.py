@@ -186,7 +186,7 @@ class SPHFamily(Family):
                     diagnostics=diagnostics, diagnostic_columns=list(COLUMNS),
                     backends=("opencl",), backend_note="SPH runs on OpenCL; its numpy "
                     "reference (streamsim/families/sph/reference.py) serves the tests",
-                    scratch_bytes=scratch, mass_each=params.mass)
+                    scratch_bytes=scratch, size_key="sph.dx", mass_each=params.mass)
 
     def check_dt(self, scene, strict: bool = True) -> list[str]:
         """What is fixed before the run is the Courant factor: sph.cfl h / c0 (the first
