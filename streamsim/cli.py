@@ -117,12 +117,14 @@ def cmd_plan(args) -> int:
 def cmd_list(args) -> int:
     import tomllib
 
-    from streamsim.resources import SCENE_DIR
-    folder = Path(args.folder) if args.folder else SCENE_DIR
-    for path in sorted(folder.glob("*.toml")):
+    from streamsim.resources import bundled_scenes
+    if args.folder and not Path(args.folder).is_dir():
+        raise SceneError(f"{args.folder}: no such folder")
+    paths = sorted(Path(args.folder).glob("*.toml")) if args.folder else bundled_scenes()
+    for path in paths:
         try:
-            desc = tomllib.loads(path.read_text()).get("description", "")
-        except tomllib.TOMLDecodeError:
+            desc = tomllib.loads(path.read_text(encoding="utf-8")).get("description", "")
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError, RecursionError):
             desc = "(unreadable TOML)"
         print(f"{path.stem:12s} {desc}")
     return 0

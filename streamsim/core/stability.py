@@ -372,6 +372,21 @@ def check_dt(dt: float, integrator: str | Integrator, *, omega: float | None = N
     return warnings
 
 
+def derived(compute, scene, key: str, what: str) -> float:
+    """A quantity derived from scene values, which must be a finite positive float:
+    SceneError naming ``key`` when it under- or overflows (a = 1e308 cubed)."""
+    try:
+        value = compute()
+    except (OverflowError, ZeroDivisionError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        where = f"{scene.path}: " if scene.path else ""
+        raise SceneError(f"{where}{key}: {what} is not a finite positive number with these "
+                         "values (their magnitudes under- or overflow)")
+    return value
+
+
+
 # --- the pre-run check of a scene ------------------------------------------------------
 def scene_omega(scene) -> tuple[float, list[str], list[str]]:
     """(w, sources, warnings): the largest angular frequency of the scene's linear
@@ -391,7 +406,8 @@ def scene_omega(scene) -> tuple[float, list[str], list[str]]:
             warnings.append(f"forces[{i}] (attractor) has softening 0: near its centre the "
                             "force is unbounded and no dt resolves a close pass")
             continue
-        w0 = softening_omega(f.softening, 1.0, f.strength)
+        w0 = derived(lambda: softening_omega(f.softening, 1.0, f.strength), scene,
+                     f"forces[{i}].softening", "the attractor's core frequency sqrt(GM / eps^3)")
         if w0 * w0 > core:
             core = w0 * w0
             label = f"forces[{i}] attractor core sqrt(GM/eps^3) = {w0:.4g}"

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from streamsim import __version__
-from streamsim.core.scene import Scene, load_scene
+from streamsim.core.scene import Scene, check_representable, load_scene
 from streamsim.core.simulation import Simulation
 from streamsim.errors import NumericalError, SceneError
 from streamsim.families.registry import family_of
@@ -435,9 +435,16 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
             src = Path(scene_path)
             scene = apply_overrides(load_scene(src), opts)
         family = family_of(scene)
+        check_representable(scene, scene.precision)   # before any check computes with them
         # The pre-run dt check (the family's check_dt): an unstable step is refused (exit 2)
         # with the dt to use, before anything is built or written; --allow-unstable warns.
-        for warning in family.check_dt(scene, strict=not opts.allow_unstable):
+        try:
+            warnings = family.check_dt(scene, strict=not opts.allow_unstable)
+        except (OverflowError, ZeroDivisionError, ValueError) as exc:
+            raise SceneError(f"{scene.path}: time.dt: the pre-run check cannot evaluate the "
+                             f"scene's frequencies ({exc}): a force parameter's magnitude "
+                             "under- or overflows") from None
+        for warning in warnings:
             log(f"warning: {warning}")
         if opts.render or opts.video:
             refusal = family.render_refusal(scene)

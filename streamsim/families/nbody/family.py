@@ -21,13 +21,17 @@ from streamsim.core.passes.gather import RK_ATTRIBUTES, gather_passes
 from streamsim.core.passes.local import LocalPass
 from streamsim.core.plan import Plan, base_rows
 from streamsim.core.schema import between, ge, gt, meta
-from streamsim.core.stability import check_fixed_dt
+from streamsim.core.stability import check_fixed_dt, derived
 from streamsim.core.state import AttributeSpec
 from streamsim.errors import SceneError
 from streamsim.families.base import Family, Table
 from streamsim.families.nbody import reference
 from streamsim.families.nbody.passes import NBodyAccelerate, nbody_diagnostics
-from streamsim.families.particles.family import local_attributes, local_defines
+from streamsim.families.particles.family import (
+    check_containment,
+    local_attributes,
+    local_defines,
+)
 
 HENON_PLUMMER_SCALE = 3 * math.pi / 16    # Plummer scale radius in Henon units (G = M = 1, E = -1/4)
 
@@ -220,6 +224,7 @@ class NBodyFamily(Family):
         """Stability of a bound pair through each other's softened core, the softening
         crossing time, and for a Kepler pair its pericentre frequency
         (streamsim/core/stability.py's module docstring)."""
+        check_containment(scene)
         nb = nbody_table(scene)
         g = generator_table(scene)
         total, pair, radius = _masses(scene)
@@ -227,7 +232,8 @@ class NBodyFamily(Family):
         if isinstance(g, Kepler):
             # the closest approach is known: the pericentre frequency stands in for the core
             rp = g.a * (1.0 - g.e)
-            wp = math.sqrt(nb.G * total / rp ** 3)
+            wp = derived(lambda: math.sqrt(nb.G * total / rp ** 3), scene,
+                         "generator.a", "the pericentre frequency sqrt(G M / r_p^3)")
             terms.append((wp, f"Kepler pericentre sqrt(G M / r_p^3) = {wp:.4g}"))
         if nb.softening > 0 or not isinstance(g, Kepler):
             # stability: a bound pair passing through each other's softened core
@@ -235,7 +241,8 @@ class NBodyFamily(Family):
             nbody = {"eps": nb.softening, "G": nb.G, "mass": pair}
         if nb.softening > 0 and radius:
             # accuracy: the softening crossing time at the system's speed sqrt(G M / R)
-            crossing = nb.softening / math.sqrt(nb.G * total / radius)
+            crossing = derived(lambda: nb.softening / math.sqrt(nb.G * total / radius), scene,
+                               "nbody.softening", "the softening crossing time")
             if scene.time.dt > crossing:
                 warnings.append(f"time.dt = {scene.time.dt:g} exceeds the softening crossing "
                                 f"time eps / sqrt(G M / R) = {crossing:.3g} (M = {total:g}, "

@@ -9,11 +9,14 @@ an emitter. Initial states come from the particle layouts
 """
 from __future__ import annotations
 
+import math
+
 from streamsim.core.initial import initial_state, particle_count
 from streamsim.core.integrators import get_integrator
 from streamsim.core.params import local_physics
 from streamsim.core.passes.local import make_local_passes
 from streamsim.core.plan import Plan
+from streamsim.core.scene import Box, Gravity, Sphere
 from streamsim.core.stability import check_fixed_dt
 from streamsim.core.state import AttributeSpec
 from streamsim.errors import SceneError
@@ -40,6 +43,30 @@ def local_defines(scene, integrator):
     if scene.compensated:
         defines["COMPENSATED"] = None
     return defines, lp.array("float64"), lp.has_boundaries
+
+
+def check_containment(scene) -> None:
+    """dt against the containers: the collide pass moves a particle that crossed a wall
+    back by one reflection, which cannot undo a step longer than the container. Gravity
+    alone moves a particle 0.5 |g| dt^2 per step (from rest); when that exceeds the
+    smallest extent of a box or container sphere the step is refused (``time.dt``)."""
+    g = 0.0
+    for f in scene.forces:
+        if isinstance(f, Gravity):
+            g += math.sqrt(sum(c * c for c in f.g))
+    extents = [min(b.max[k] - b.min[k] for k in range(3)) for b in scene.boundaries
+               if isinstance(b, Box)]
+    extents += [2 * b.radius for b in scene.boundaries if isinstance(b, Sphere) and b.inside]
+    if not (g > 0 and extents):
+        return
+    dt = scene.time.dt
+    fall = 0.5 * g * dt * dt
+    if fall > min(extents):
+        where = f"{scene.path}: " if scene.path else ""
+        raise SceneError(f"{where}time.dt: gravity moves a particle 0.5 |g| dt^2 = {fall:.3g} m "
+                         f"per step, more than the smallest container extent "
+                         f"{min(extents):.3g} m; use time.dt <= "
+                         f"{math.sqrt(2 * min(extents) / g) / 4:.3g}")
 
 
 class Particles(Family):
@@ -71,6 +98,7 @@ class Particles(Family):
                     else "particles.count")
 
     def check_dt(self, scene, strict: bool = True) -> list[str]:
+        check_containment(scene)
         return check_fixed_dt(scene, strict)
 
 

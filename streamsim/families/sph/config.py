@@ -17,6 +17,17 @@ from streamsim.core.schema import between, ge, gt, meta
 
 Vec3 = tuple[float, float, float]
 
+# diagnostics rows a run may write: beyond this the sampling is a mistake, not a study
+MAX_SAMPLES = 1e6
+
+
+def in_open_closed(lo, hi):
+    def check(v):
+        return None if lo < v <= hi else f"must be in ({lo}, {hi}], got {v!r}"
+    check.text = f"({lo}, {hi}]"
+    return check
+
+
 # Martin & Moyce (1952) column, n^2 = 2: base a = 2.25 in, height 2a; tank 4a long.
 MM_A = 0.05715
 
@@ -51,15 +62,16 @@ class SPHConfig:
     alpha: float = meta(0.1, doc="artificial viscosity coefficient (Monaghan 1992)",
                         check=between(0.0, 10.0))
     gravity: Vec3 = meta((0.0, -9.81, 0.0), doc="body acceleration", unit="m/s^2")
-    cfl: float = meta(0.2, doc="Courant factor of the CFL/viscous condition",
-                      check=between(0.0, 1.0))
-    force_factor: float = meta(0.25, doc="factor of the force condition sqrt(h/|a|)",
-                               check=between(0.0, 1.0))
+    cfl: float = meta(0.2, doc="Courant factor of the CFL/viscous condition (0 would stop "
+                      "the clock)", check=in_open_closed(0.0, 1.0))
+    force_factor: float = meta(0.25, doc="factor of the force condition sqrt(h/|a|) (0 would "
+                               "stop the clock)", check=in_open_closed(0.0, 1.0))
     boundary_layers: int = meta(3, doc="layers of wall particles (>= ceil(2h/dx) for full "
                                 "support)", check=between(1, 8))
     t_end: float = meta(0.25, doc="simulated time", unit="s", check=gt(0.0))
-    output_interval: float = meta(0.0025, doc="interval of diagnostics / surge-front samples",
-                                  unit="s", check=gt(0.0))
+    output_interval: float = meta(0.0025, doc="interval of diagnostics / surge-front samples "
+                                  f"(at most {MAX_SAMPLES:.0e} per run)", unit="s",
+                                  check=gt(0.0))
     dt_max: float = meta(0.0, doc="upper bound on dt; 0 = none", unit="s", check=ge(0.0))
     verlet_euler_every: int = meta(40, doc="a forward-Euler step every N steps couples the "
                                    "two Verlet sequences (Crespo et al. 2015)", check=ge(1))
@@ -69,6 +81,9 @@ class SPHConfig:
                                 "(particles above are clamped and counted)", check=ge(0.0))
 
     def __post_init__(self):
+        if self.t_end / self.output_interval > MAX_SAMPLES:
+            raise ValueError(f"output_interval: {self.output_interval!r} s gives more than "
+                             f"{MAX_SAMPLES:.0e} samples over t_end = {self.t_end!r} s")
         d = self.dim
         if d == 2 and self.gravity[2] != 0:
             raise ValueError(f"gravity: z must be 0 in 2D, got {list(self.gravity)!r}")
