@@ -1,0 +1,85 @@
+"""Run folders are owned by one run: a second run is refused while the first holds the
+lock, a new run never mixes with an earlier one (--force clears it, and only a run
+folder), and run.json says how a run ended."""
+import json
+import signal
+import subprocess
+import sys
+import time
+
+from clirun import TINY_BOX, cli, one_line_error, write
+
+LONG_BOX = TINY_BOX.replace("count = 300", "count = 20000").replace("steps = 60",
+                                                                    "steps = 200000")
+
+
+def start_run(scene, out):
+    proc = subprocess.Popen([sys.executable, "-m", "streamsim.cli", "run", str(scene), "--out",
+                             str(out), "--quiet"], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "run.json").exists():       # stepping has started
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    return proc
+
+
+def test_a_second_run_into_a_busy_folder_is_refused(tmp_path, capsys):
+    scene = write(tmp_path, "long.toml", LONG_BOX)
+    out = tmp_path / "o"
+    proc = start_run(scene, out)
+    try:
+        for args in (["run", scene, "--out", out, "--force"], ["run", "--resume", out]):
+            code, err = cli(capsys, *args)
+            assert code == 2 and "another streamsim run" in one_line_error(err)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 143
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["status"] == "interrupted: SIGTERM"
+    assert "interrupted" in proc.stderr.read()
+
+
+def test_sigint_is_recorded_as_interrupted(tmp_path):
+    scene = write(tmp_path, "long.toml", LONG_BOX)
+    proc = start_run(scene, tmp_path / "o")
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=60) == 130
+    assert json.loads((tmp_path / "o" / "run.json").read_text())["status"] == \
+        "interrupted: SIGINT"
+
+
+def test_a_new_run_never_mixes_with_an_earlier_one(tmp_path, capsys):
+    scene = write(tmp_path, "s.toml", TINY_BOX)
+    out = tmp_path / "o"
+    assert cli(capsys, "run", scene, "--out", out, "--quiet")[0] == 0
+    first = sorted(p.name for p in (out / "snapshots").iterdir())
+    code, err = cli(capsys, "run", scene, "--out", out, "--seed", 9, "--steps", 20, "--quiet")
+    assert code == 2 and "holds an earlier run" in one_line_error(err)
+    assert sorted(p.name for p in (out / "snapshots").iterdir()) == first   # untouched
+    assert cli(capsys, "run", scene, "--out", out, "--seed", 9, "--steps", 20, "--force",
+               "--quiet")[0] == 0
+    assert sorted(p.name for p in (out / "snapshots").iterdir()) == [
+        "snap_00000000.npz", "snap_00000010.npz", "snap_00000020.npz"]
+    assert json.loads((out / "run.json").read_text())["options"]["seed"] == 9
+
+
+def test_force_never_clears_a_folder_it_did_not_write(tmp_path, capsys):
+    scene = write(tmp_path, "s.toml", TINY_BOX)
+    precious = tmp_path / "mine"
+    precious.mkdir()
+    (precious / "thesis.tex").write_text("years of work")
+    code, err = cli(capsys, "run", scene, "--out", precious, "--force", "--quiet")
+    assert code == 2 and "not a streamsim run folder" in one_line_error(err)
+    assert (precious / "thesis.tex").read_text() == "years of work"
+
+
+def test_a_failed_run_says_so_and_keeps_its_last_good_snapshot(tmp_path, capsys):
+    scene = write(tmp_path, "s.toml", TINY_BOX)
+    out = tmp_path / "o"
+    code, err = cli(capsys, "run", scene, "--out", out, "--inject-nan", "25", "--quiet")
+    assert code == 3 and "non-finite position" in one_line_error(err)
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["status"].startswith("failed: non-finite position")
+    snaps = sorted(p.name for p in (out / "snapshots").iterdir())
+    assert snaps[-1] == "snap_00000020.npz" and not (out / "final.npz").exists()
