@@ -158,9 +158,17 @@ def cmd_scene_docs(args) -> int:
     return 0
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """Usage errors as one line, like every other error (exit 2), with a pointer to --help."""
+
+    def error(self, message):
+        _log(f"streamsim: error: {message} (see `{self.prog} --help`)")
+        raise SystemExit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="streamsim", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = OneLineParser(prog="streamsim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
 
     p = sub.add_parser("run", help="run a scene as a batch job")
     p.add_argument("scene", nargs="?", help="scene file, or the name of a bundled scene")
