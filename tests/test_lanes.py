@@ -7,7 +7,6 @@ compiles in, with a particle count that leaves a tail (n % lanes != 0) for the
 one-particle build. The shuffle masks of build.lane_defines are checked by
 the same runs: a wrong mask moves a component to another particle.
 """
-import numpy as np
 import pytest
 from scenes_for_tests import FEATURES, SHAPES, scene_dict
 

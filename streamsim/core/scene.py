@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from streamsim.core.schema import (
-    parse_tagged,
     between,
     ge,
     gt,
@@ -27,6 +26,7 @@ from streamsim.core.schema import (
     nonzero_vector,
     ordered_pair,
     parse,
+    parse_tagged,
     positive_pair,
 )
 from streamsim.errors import SceneError

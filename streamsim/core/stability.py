@@ -406,7 +406,7 @@ def scene_omega(scene) -> tuple[float, list[str], list[str]]:
             warnings.append(f"forces[{i}] (attractor) has softening 0: near its centre the "
                             "force is unbounded and no dt resolves a close pass")
             continue
-        w0 = derived(lambda: softening_omega(f.softening, 1.0, f.strength), scene,
+        w0 = derived(lambda f=f: softening_omega(f.softening, 1.0, f.strength), scene,
                      f"forces[{i}].softening", "the attractor's core frequency sqrt(GM / eps^3)")
         if w0 * w0 > core:
             core = w0 * w0

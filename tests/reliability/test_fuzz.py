@@ -5,10 +5,10 @@ what is wrong and no traceback. The default run draws a few dozen cases; the slo
 variant (``pytest -m slow``) a few hundred."""
 import json
 import math
+import tomllib
 
 import numpy as np
 import pytest
-import tomllib
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from clirun import TINY_BOX, write
 
-from streamsim.run.outputs import read_npz
 from streamsim.resources import SCENE_DIR
+from streamsim.run.outputs import read_npz
 
 PARTICLES = TINY_BOX.replace("count = 300", "count = 100000").replace(
     "steps = 60", "steps = 2000").replace("every = 10", "every = 100\ndiagnostics_every = 30")

@@ -13,7 +13,6 @@ from streamsim.run.outputs import read_npz, write_npz
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """An uninterrupted 60-step run, and a 40-step one to damage and resume."""
-    import _pytest.capture  # noqa: F401  (capsys is function-scoped; run quietly instead)
     from streamsim.cli import main
     tmp = tmp_path_factory.mktemp("resume")
     scene = write(tmp, "s.toml", TINY_BOX)

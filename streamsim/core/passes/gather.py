@@ -23,7 +23,6 @@ import numpy as np
 
 from streamsim.core.passes.base import Pass, StepUniforms
 from streamsim.core.passes.local import LocalPass
-from streamsim.core.passes.local_reference import LocalReference
 
 RK_ATTRIBUTES = ("stage_position", "stage_velocity", "sum_position", "sum_velocity")
 

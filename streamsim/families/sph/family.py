@@ -19,7 +19,6 @@ gives it in particle-id order (fluid first) with pressure and the fluid mask.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
