@@ -14,6 +14,7 @@ from pathlib import Path
 
 KERNEL_DIR = Path(str(files("streamsim.kernels")))
 SCENE_DIR = Path(str(files("streamsim.scenes")))
+SWEEP_DIR = SCENE_DIR / "sweeps"      # bundled sweep files (not scenes: bundled_scenes skips them)
 
 # kernels/<family>/<pass>.cl: one folder per family, every folder on the include path
 KERNEL_FOLDERS = tuple(sorted(p for p in KERNEL_DIR.iterdir() if p.is_dir()
@@ -33,3 +34,8 @@ def kernel_source(name: str) -> Path:
 def bundled_scenes() -> list[Path]:
     """The bundled scene files, sorted by name."""
     return sorted(SCENE_DIR.glob("*.toml"))
+
+
+def bundled_sweeps() -> list[Path]:
+    """The bundled sweep files (scenes/sweeps/), sorted by name."""
+    return sorted(SWEEP_DIR.glob("*.toml"))
