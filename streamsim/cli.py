@@ -62,6 +62,16 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    """A parameter sweep on Dask: every point an ordinary run (docs/SWEEPS.md)."""
+    from streamsim.sweeps.execute import run_sweep
+    rows = run_sweep(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler,
+                     quiet=args.quiet, log=_log, plots=not args.no_plots)
+    # failed points are results (recorded with their exit code); a point that could not
+    # be run at all (status error) is not, and a rerun tries it again
+    return 1 if any(r["status"] == "error" for r in rows) else 0
+
+
 def cmd_plan(args) -> int:
     """The plan of one step, from the scene alone: nothing is compiled, allocated or run."""
     from streamsim.core.plan import build_plan
@@ -147,6 +157,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run even if the pre-run dt check finds the step unstable (it warns)")
     _add_common(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("sweep", help="run a parameter sweep or ensemble on Dask (docs/SWEEPS.md)")
+    p.add_argument("sweep", help="sweep file, or the name of a bundled sweep (scenes/sweeps/)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: one per core; PoCL threads per "
+                        "worker = cores // workers)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask scheduler (tcp://host:port, or a scheduler file) "
+                        "instead of local workers")
+    p.add_argument("--out", help="output folder (default: out/SWEEP)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--no-plots", action="store_true", help="write summary.csv only")
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("plan", help="show the passes, defines and buffers of one step")
     p.add_argument("scene")
