@@ -212,11 +212,19 @@ def _one_line(exc: BaseException) -> str:
 
 
 def run_sweep(sweep_file, out=None, workers=None, scheduler=None, client=None,
-              quiet: bool = True, log=print, plots: bool = True) -> list[dict]:
-    """Run (or resume) a sweep; returns the summary rows (a list of dicts)."""
+              quiet: bool = True, log=print, plots: bool = True,
+              timings: dict | None = None) -> list[dict]:
+    """Run (or resume) a sweep; returns the summary rows (a list of dicts). ``timings``,
+    if given, receives the seconds of each phase (resolve, cluster start, points,
+    summary, plots; the scale benchmark reads them)."""
     from streamsim.sweeps.spec import load_sweep, resolve_points, scene_toml
     from streamsim.sweeps.summary import plot_metrics, write_summary
 
+    clock = {} if timings is None else timings
+    t0 = time.perf_counter()
+    if quiet:
+        def log(msg):
+            pass
     sweep = load_sweep(sweep_file)
     out = Path(out) if out is not None else Path("out") / sweep.name
     if out.exists() and not out.is_dir():
@@ -241,16 +249,29 @@ def run_sweep(sweep_file, out=None, workers=None, scheduler=None, client=None,
             else:
                 todo.setdefault(p.id, p)
         done = len({p.id for p in points}) - len(todo)
+        clock["resolve_s"] = time.perf_counter() - t0
         log(f"sweep {sweep.name}: {len(points)} points, {done} already done, {len(todo)} to "
             f"run -> {out}")
         if todo:
+            t1 = time.perf_counter()
             with dask_client(workers, scheduler, client, log) as c:
+                t2 = time.perf_counter()
+                clock["cluster_start_s"] = t2 - t1
                 records.update(_execute(c, out, list(todo.values()), done, quiet, log))
+                clock["points_s"] = time.perf_counter() - t2
+                t1 = time.perf_counter()
+            clock["cluster_close_s"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
         rows = summary_rows(sweep, points, records, out)
         columns = summary_columns(sweep)
         write_summary(out / "summary.csv", columns, rows)
+        clock["summary_s"] = time.perf_counter() - t1
         if plots:
+            t1 = time.perf_counter()
             plot_metrics(sweep, rows, out / PLOTS)
+            clock["plots_s"] = time.perf_counter() - t1
+        clock["ran"] = len(todo)
+        clock["total_s"] = time.perf_counter() - t0
     counts = {s: sum(r["status"] == s for r in rows) for s in ("finished", "failed", "error")}
     log(f"sweep {sweep.name}: {counts['finished']} finished, {counts['failed']} failed, "
         f"{counts['error']} error -> {out / 'summary.csv'}")

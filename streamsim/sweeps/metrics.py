@@ -128,25 +128,36 @@ def one(m, scene, rows, info, run_dir) -> float:
     if m.of == "energy_error":
         series = energy_error([float(r["total_energy"]) for r in rows])
     else:
-        series = np.array([float(r[m.of]) for r in rows])
+        series = [_number(r[m.of]) for r in rows]
     if m.samples:
         series = sampled(steps, series, m.samples)
     if not len(series):
         raise Unavailable("no diagnostics rows")
     if m.at == "end":
-        return float(series[-1])
-    return float(np.max(series) if m.at == "max" else np.min(series))
+        return series[-1]
+    finite = [v for v in series if math.isfinite(v)]   # e.g. a bounding box with none alive
+    if not finite:
+        raise Unavailable(f"{m.of} is never finite")
+    return max(finite) if m.at == "max" else min(finite)
 
 
-def energy_error(total_energy) -> np.ndarray:
+def _number(text: str):
+    """A diagnostics cell: an int where it was written as one (counts), else a float."""
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def energy_error(total_energy) -> list[float]:
     """|E - E0| / |E0| with E0 the first row's energy."""
     e = np.asarray(total_energy, dtype=np.float64)
     if not len(e) or e[0] == 0 or not math.isfinite(e[0]):
         raise Unavailable("the initial total energy is 0 or not finite")
-    return np.abs(e - e[0]) / abs(e[0])
+    return [float(x) for x in np.abs(e - e[0]) / abs(e[0])]
 
 
-def sampled(steps, series, samples: int) -> np.ndarray:
+def sampled(steps, series, samples: int) -> list:
     """The values at bench accuracy's golden-ratio sample steps of a run of steps[-1]."""
     from streamsim.bench.common import irregular_steps
     at = {s: v for s, v in zip(steps, series)}
@@ -155,7 +166,7 @@ def sampled(steps, series, samples: int) -> np.ndarray:
     if missing:
         raise Unavailable(f"no diagnostics row at step {missing[0]} (sampled metrics need "
                           "a row every step)")
-    return np.array([at[s] for s in want])
+    return [at[s] for s in want]
 
 
 def kepler_position_error(scene, final: dict) -> float:
