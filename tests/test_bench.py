@@ -1,4 +1,4 @@
-"""`streamsim bench throughput|accuracy|stress --quick` through the CLI into tmp_path: the
+"""`streamsim bench throughput|accuracy|stress|sweep --quick` through the CLI into tmp_path: the
 files and tables they write, the convergence orders, bounded against growing energy
 errors. No assertion on wall-clock times. The long versions (the commands' default sizes)
 are marked slow: python -m pytest -m slow."""
@@ -100,8 +100,25 @@ def test_stress_files_and_bounded_against_growing_energy_error(stress):
     assert cli["inject_nan"]["last_snapshot"]["finite"]
 
 
+def test_sweep_scale_measures_both_worker_counts_and_the_plain_runs(tmp_path):
+    assert bench(tmp_path, "sweep", "--quick", "--points", "2") == 0
+    r = json.loads((tmp_path / "sweep_scale.json").read_text())
+    assert [t["workers"] for t in r["throughput"]] == [1, 2][: r["cores"]]
+    for t in r["throughput"]:
+        assert t["points"] == 2 and t["workers"] * t["pocl_threads"] <= r["cores"]
+        assert t["points_per_hour"] > 0 and t["point_wall_s_median"] > 0
+        assert t["phases"]["ran"] == 2
+    o = r["overhead"]
+    assert len(r["plain_process_samples_s"]) == 2 and len(r["plain_in_process_samples_s"]) == 2
+    assert o["plain_process_s"] > 0 and o["cluster_start_s"] > 0
+    table = (tmp_path / "sweep_scale.md").read_text()
+    assert "points/hour" in table and "a new process per point" in table
+    for w in (1, 2)[: r["cores"]]:     # each worker count ran the sweep into its own folder
+        assert (tmp_path / "sweep_scale" / f"workers_{w}" / "summary.csv").exists()
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("command", ["throughput", "accuracy", "stress"])
+@pytest.mark.parametrize("command", ["throughput", "accuracy", "stress", "sweep"])
 def test_full_benchmark(tmp_path, command):
     """The default sizes: minutes each (2^22 particles, 10^6-step runs)."""
     assert bench(tmp_path, command) == 0

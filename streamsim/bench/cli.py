@@ -1,4 +1,4 @@
-"""``streamsim bench throughput|accuracy|stress``: the benchmark subcommands.
+"""``streamsim bench throughput|accuracy|stress|sweep``: the benchmark subcommands.
 
 streamsim/cli.py calls ``add_bench_parser(subparsers)`` when this module
 exists. Every command writes into ``--out`` (default out/bench) and prints a
@@ -51,8 +51,15 @@ def cmd_stress(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from streamsim.bench.sweep_scale import run
+    run(Path(args.out), quick=args.quick, points=args.points, workers=args.workers,
+        particles=args.particles, steps=args.steps, baseline=args.baseline)
+    return 0
+
+
 def add_bench_parser(subparsers) -> None:
-    p = subparsers.add_parser("bench", help="benchmarks: throughput, accuracy, stress "
+    p = subparsers.add_parser("bench", help="benchmarks: throughput, accuracy, stress, sweep "
                                             "(bench/README.md)")
     sub = p.add_subparsers(dest="bench", required=True)
 
@@ -63,7 +70,7 @@ def add_bench_parser(subparsers) -> None:
         q.add_argument("--device", default=None,
                        help="OpenCL device: 'P:D' or a name substring (default: PoCL CPU)")
         q.set_defaults(func={"throughput": cmd_throughput, "accuracy": cmd_accuracy,
-                             "stress": cmd_stress}[name])
+                             "stress": cmd_stress, "sweep": cmd_sweep}[name])
 
     q = sub.add_parser("throughput", help="fountain pipeline: OpenCL vs numpy vs the triad; "
                                           "skip check; build times")
@@ -92,3 +99,17 @@ def add_bench_parser(subparsers) -> None:
     common(q, "stress")
     q.add_argument("--steps", type=_positive(int), default=None,
                    help="steps of the long runs (default 1000000; quick 20000)")
+
+    q = sub.add_parser("sweep", help="sweep throughput (points/hour) with 1 and 2 workers; "
+                                     "overhead per point against a plain `streamsim run`")
+    common(q, "sweep")
+    q.add_argument("--points", type=_positive(int), default=None,
+                   help="points (seeds of one scene) per worker count (default 48; quick 4)")
+    q.add_argument("--workers", type=_sizes, default=None,
+                   help="worker counts to measure (default '1,2')")
+    q.add_argument("--particles", type=_positive(int), default=None,
+                   help="particles per point (default 65536; quick 4096)")
+    q.add_argument("--steps", type=_positive(int), default=None,
+                   help="steps per point (default 500; quick 20)")
+    q.add_argument("--baseline", type=_positive(int), default=None,
+                   help="plain `streamsim run`s of the same scenes (default 5; quick 2)")
