@@ -220,6 +220,16 @@ def test_every_bundled_sweep_resolves_and_is_not_a_scene():
         assert sweep.metrics and sweep.description
 
 
+def test_every_sweep_key_and_metric_is_documented():
+    import dataclasses
+
+    from streamsim.sweeps.spec import SPECIAL, MetricSpec, SeedRange, _SweepTop
+    doc = (Path(__file__).parents[1] / "docs" / "SWEEPS.md").read_text()
+    keys = [f.name for cls in (_SweepTop, MetricSpec, SeedRange) for f in dataclasses.fields(cls)]
+    keys += list(SPECIAL) + list(metrics.PER_RUN) + list(metrics.SERIES)
+    assert [k for k in keys if f"`{k}`" not in doc and f"[{k}]" not in doc] == []
+
+
 # --- metrics ----------------------------------------------------------------------------------
 def test_surge_front_error_against_martin_moyce():
     from streamsim.families.sph.surge import MARTIN_MOYCE
