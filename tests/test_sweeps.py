@@ -159,6 +159,13 @@ def test_bad_sweep_files_name_the_file_and_key(tmp_path, capsys, top, replace, m
     assert err == [f"streamsim: error: {exc.value}"]
 
 
+def test_an_unknown_sweep_name_lists_the_bundled_ones(capsys):
+    assert sweep_cli("no_such_sweep") == 2
+    assert capsys.readouterr().err.strip() == (
+        "streamsim: error: no_such_sweep: no such sweep file or bundled sweep (bundled: "
+        "dambreak_convergence, fountain_scan, kepler_energy)")
+
+
 def test_more_workers_than_cores_is_refused_and_the_default_is_one_thread_each():
     assert worker_layout(None, 2) == (2, 1)
     assert worker_layout(1, 2) == (1, 2)
@@ -498,9 +505,8 @@ def dask_processes(tmp_path):
             stdout=log, stderr=subprocess.STDOUT, env=env))
         yield scheduler_file
     finally:
-        for p in reversed(procs):
+        for p in reversed(procs):          # the worker first, while its scheduler is there
             p.terminate()
-        for p in reversed(procs):
             try:
                 p.wait(timeout=30)
             except subprocess.TimeoutExpired:

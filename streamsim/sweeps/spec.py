@@ -245,6 +245,10 @@ def load_sweep(name_or_path) -> Sweep:
     """Read and validate a sweep file (or a bundled sweep by name); every error is one
     line naming the file and the key."""
     path = resolve_sweep(name_or_path)
+    if not path.is_file() and path.suffix != ".toml" and len(path.parts) == 1:
+        from streamsim.resources import bundled_sweeps
+        names = ", ".join(p.stem for p in bundled_sweeps())
+        raise SceneError(f"{path}: no such sweep file or bundled sweep (bundled: {names})")
     data = _read_toml(path, "sweep")
     try:
         return _sweep_from_dict(data, path)
