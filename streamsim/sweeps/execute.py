@@ -39,7 +39,6 @@ import contextlib
 import fcntl
 import logging
 import os
-import shutil
 import socket
 import threading
 import time
@@ -111,14 +110,14 @@ def run_point(task: dict) -> dict:
     with _ONE_POINT_AT_A_TIME:
         out = Path(task["out"])
         run_dir = out / task["id"]
-        if run_dir.exists():           # an interrupted earlier try: start clean
-            shutil.rmtree(run_dir)
         messages = []
         started = time.time()
         t0 = time.perf_counter()
         try:
-            run_scene(task["scene_file"], run_dir, RunOptions(**task["options"]), quiet=True,
-                      log=messages.append)
+            # force: an interrupted earlier try of this point is cleared under the run
+            # folder's lock (streamsim/run/folder.py), so the rerun is a clean run
+            run_scene(task["scene_file"], run_dir, RunOptions(**task["options"], force=True),
+                      quiet=True, log=messages.append)
             status, code, message = "finished", 0, ""
         except StreamsimError as exc:
             status, code, message = "failed", exc.exit_code, str(exc)
