@@ -312,8 +312,11 @@ class Run:
                     sim.check_finite(arrays)          # before writing: keep the last good one
                     if at_diag:
                         self.rows.append(sim.plan.diagnostics(sim, arrays))
-                        self.write_diagnostics()
                     if at_snapshot:
+                        # diagnostics.csv is rewritten (atomically) at snapshots, not at
+                        # every row: rows since the last snapshot, lost to a kill -9, are
+                        # recomputed by a resume from it; every row costs O(1), not O(rows)
+                        self.write_diagnostics()
                         self.write_snapshot(arrays)
                 if renderer is not None and sim.steps_done % render_every == 0:
                     renderer.frame(sim)
@@ -467,9 +470,11 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
         try:
             timings = run.execute(renderer)
         except NumericalError as exc:
+            run.write_diagnostics()          # the rows up to the failure (each checked finite)
             write_json(out / "run.json", run_json(run, f"failed: {exc}", None))
             raise
         except KeyboardInterrupt as exc:
+            run.write_diagnostics()
             why = str(exc) or "SIGINT"
             write_json(out / "run.json", run_json(run, f"interrupted: {why}", None))
             raise
