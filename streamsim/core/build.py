@@ -47,6 +47,18 @@ def default_lanes(cl_device: cl.Device, precision: str) -> int:
     return 1
 
 
+def default_item_blocks(cl_device: cl.Device, lanes: int) -> int:
+    """Blocks of ``lanes`` particles each work-item of the multi-step ``advance`` steps
+    side by side (kernels/particles/advance.cl: ITEM_BLOCKS): 2 on a CPU device with
+    lanes, where a work-item's steps run back to back on one core and one block's chain
+    of dependent operations leaves half of the core's issue slots idle (llvm-mca: ~55
+    cycles per block-step against ~30 of issue for the fountain); 1 elsewhere (a GPU
+    hides that latency with other work-items)."""
+    if cl_device.type & cl.device_type.CPU and lanes > 1:
+        return 2
+    return 1
+
+
 def default_local_size(cl_device: cl.Device, work_items: int) -> int | None:
     """Work-group size for a streaming kernel when the user sets none: on a CPU device,
     256 work-items (at most, keeping two work-groups per compute unit), None (the

@@ -17,13 +17,17 @@ running anything. What a plan can say:
   neighbour grid), made when the backend is built, not when the plan is;
 * ``initial_state``: the callable that makes the initial arrays;
 * ``present``: the host view of a downloaded state (SPH: id order, pressure);
-* ``diagnostics`` and ``diagnostic_columns``: the rows of diagnostics.csv.
+* ``diagnostics`` and ``diagnostic_columns``: the rows of diagnostics.csv;
+* ``fuse_steps``: the most steps one launch may advance, which the plan grants
+  only when every pass can (``step_fusion``: independent particles, the fused
+  ``advance`` pass; docs/ARCHITECTURE.md, "Several steps per launch").
 
 ``describe()`` returns a ``PlanDescription``: a dict (run.json, ``--json``)
 whose ``str()`` is the readable plan ``streamsim plan`` prints.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -32,6 +36,19 @@ from streamsim.core.passes.base import Pass
 from streamsim.core.state import AttributeSpec
 
 BACKENDS = ("opencl", "numpy")
+
+# The planner's cap on the steps one launch advances (a scene's ``fuse_steps`` can lower
+# it). The state traffic per particle-step is one step's bytes / K (72 / 64 = 1.1 B for
+# the bench fountain) against ~6 instructions of compute (llvm-mca: ~4.8 micro-ops on
+# the two vector ports), so past 64 little is left to gain: per CPU-second of the
+# process at 2^20 particles (robust to the shared machine's load), K = 16 ran at 0.94x
+# and K = 256 at 1.08x the rate of K = 64 (bench/README.md, "Several steps per
+# launch"). A larger K makes a launch longer: at 64, one launch of 2^22 particles took
+# 0.23-0.29 s on the (loaded) 2-core CPU, well inside the ~2 s watchdog of a GPU that
+# drives a display (a slower device takes proportionally longer). And a run never
+# fuses past an output event: the bundled scenes' outputs every 100-200 steps allow no
+# more than that per launch anyway.
+MAX_STEPS_PER_LAUNCH = 64
 
 
 @dataclass(frozen=True)
@@ -82,6 +99,13 @@ class Plan:
     # every particle's mass when masses are equal and not the scene's particles.mass
     # (an N-body generator's M / N); per-body masses are the constant attribute "mass"
     mass_each: float | None = None
+    # the most steps per launch the family asks for (granted by step_fusion), and why a
+    # request of 1 was made (shown by describe); 1: one launch per step
+    fuse_steps: int = 1
+    fuse_steps_note: str = ""
+    # the step cadences at which the runner stops for output (snapshots, diagnostics):
+    # a launch never crosses one, so they bound the steps per launch a run gets
+    event_every: tuple[int, ...] = ()
 
     @property
     def adaptive(self) -> bool:
@@ -91,8 +115,53 @@ class Plan:
         return self.prologue + self.passes
 
     def bytes_per_particle_step(self, state_like=None) -> int:
+        """Bytes one launch of one step moves per particle (every pass's reads and
+        writes); a launch of K steps moves the same bytes for K steps."""
         shape = state_like or _SpecView(self.attributes, self.precision, self.n)
         return sum(p.bytes_per_particle(shape) for p in self.passes if p.when is None)
+
+    def step_fusion(self) -> tuple[int, str]:
+        """(the most steps one launch advances, why). Steps fuse when every pass is
+        ``multi_step`` (its kernel loops over the steps with the state in registers):
+        no pass reads another particle's state or a scratch buffer (a gather must see
+        every particle after each step), none runs on a schedule, the dt is fixed (an
+        adaptive dt is read back after every step) and nothing runs once before the
+        first step; then the family's ``fuse_steps`` is the cap."""
+        if self.adaptive:
+            return 1, f"the time step is chosen on the device after every step ({self.dt_scratch})"
+        if self.prologue:
+            return 1, f"{self.prologue[0].name} runs once before the first step"
+        for p in self.passes:
+            if p.gather:
+                return 1, f"{p.name} reads other particles' state (a gather)"
+            if p.reads_scratch or p.writes_scratch:
+                return 1, f"{p.name} exchanges scratch buffers with other passes"
+            if p.when is not None:
+                return 1, f"{p.name} runs {p.when}"
+            if not p.multi_step:
+                return 1, self.fuse_steps_note or f"{p.name} advances one step per launch"
+        if self.fuse_steps <= 1:
+            return 1, self.fuse_steps_note or "the family asks for one step per launch"
+        return self.fuse_steps, "state in registers between the steps, never past an output event"
+
+    @property
+    def steps_per_launch(self) -> int:
+        """The cap on the steps one launch advances (1: one launch per step)."""
+        return self.step_fusion()[0]
+
+    def launches_per_event_cycle(self) -> tuple[int, int] | None:
+        """(steps, launches) over one cycle of the runner's output events (their least
+        common multiple) at ``steps_per_launch``, or None without events or with a cycle
+        too long to list: the steps per launch a run of this scene gets on average."""
+        if not self.event_every:
+            return None
+        cycle = math.lcm(*self.event_every)
+        if cycle > 10**6:
+            return None
+        stops = sorted({k for e in self.event_every for k in range(e, cycle + 1, e)})
+        cap = self.steps_per_launch
+        launches = sum(-(-(b - a) // cap) for a, b in zip([0] + stops, stops))
+        return cycle, launches
 
     def describe(self) -> PlanDescription:
         shape = _SpecView(self.attributes, self.precision, self.n)
@@ -117,9 +186,24 @@ class Plan:
             "prologue": [d["pass"] for p in self.prologue for d in p.describe_all()],
             "buffers": buffers,
             "bytes_per_particle_step": self.bytes_per_particle_step(shape),
+            **self._describe_fusion(shape),
             "backends": list(self.backends),
             "notes": list(self.notes),
         })
+
+
+    def _describe_fusion(self, shape) -> dict:
+        k, why = self.step_fusion()
+        b = self.bytes_per_particle_step(shape)
+        d = {"steps_per_launch": k, "step_fusion": why,
+             "bytes_per_particle_step_at_cap": b / k}
+        cycle = self.launches_per_event_cycle() if k > 1 else None
+        if cycle is not None:
+            steps, launches = cycle
+            d["between_events"] = {"steps": steps, "launches": launches,
+                                   "bytes_per_particle_step": b * launches / steps,
+                                   "event_every": list(self.event_every)}
+        return d
 
 
 class _SpecView:
@@ -163,6 +247,18 @@ def format_plan(plan: dict) -> str:
         lines.append(f"  {b['name']}: {b['components']} x {b['dtype']}, {b['role']}, "
                      f"{b['bytes'] / 2**20:.2f} MiB")
     lines.append(f"bytes moved per particle per step: {plan['bytes_per_particle_step']}")
+    k = plan.get("steps_per_launch", 1)
+    if k > 1:
+        line = (f"steps per launch: up to {k} ({plan['step_fusion']}): "
+                f"{plan['bytes_per_particle_step_at_cap']:.3g} B per particle-step at {k}")
+        ev = plan.get("between_events")
+        if ev:
+            line += (f"; with output every {' and '.join(map(str, ev['event_every']))} steps, "
+                     f"{ev['launches']} launches per {ev['steps']} steps: "
+                     f"{ev['bytes_per_particle_step']:.3g} B per particle-step")
+        lines.append(line)
+    elif "step_fusion" in plan:
+        lines.append(f"steps per launch: 1 ({plan['step_fusion']})")
     lines.append(f"backends: {', '.join(plan['backends'])}")
     lines += [f"note: {note}" for note in plan["notes"]]
     return "\n".join(lines)

@@ -243,6 +243,7 @@ class Scene:
     precision: str
     integrator: str
     fuse: bool
+    fuse_steps: int
     compensated: bool
     particles: Particles
     time: Time | None          # None where the family picks dt itself (SPH)
@@ -275,6 +276,11 @@ class _Top:
                           allowed=("float32", "float64"))
     integrator: str = meta("symplectic_euler", doc="time integrator (see docs/ARCHITECTURE.md)")
     fuse: bool = meta(True, doc="fuse per-particle passes into one kernel per step")
+    fuse_steps: int = meta(0, doc="most time steps one launch advances, the state in "
+                           "registers (independent particles with fuse = true; never past "
+                           "an output event; same results for any value): 0 = the "
+                           "planner's cap (64), 1 = one step per launch",
+                           check=between(0, 1024))
     compensated: bool = meta(False, doc="Kahan-compensated summation of position updates "
                              "(keeps the rounding error of x += dt*v out of long runs)")
 

@@ -10,7 +10,11 @@ The scene's family (streamsim/families/) builds the plan; two backends run
 it: ``opencl`` (the kernels) and ``numpy`` (each pass's numpy twin, float64 by
 default) where the plan has twins. A step runs the plan's passes whose
 schedule includes it; a plan with an adaptive time step leaves the next dt in
-a scratch buffer, which is read back after the step.
+a scratch buffer, which is read back after the step. Where the plan fuses
+steps (``Plan.steps_per_launch`` = K > 1: independent particles), the OpenCL
+backend runs ``step(count)`` as ceil(count / K) launches of up to K steps each,
+bit-identical to count launches of one step; the numpy backend, the
+reference, always runs one step at a time.
 """
 from __future__ import annotations
 
@@ -66,6 +70,8 @@ class OpenCLBackend:
                 self.state.swap(p.writes)
 
     def step(self, uniforms: StepUniforms) -> None:
+        """One launch of the step's passes: ``uniforms.count`` steps (the plan's passes
+        are then all multi-step)."""
         self._run(self.plan.passes, uniforms)
 
     def next_dt(self) -> float:
@@ -160,6 +166,10 @@ class Simulation:
         else:
             self.backend = NumpyBackend(self.plan)
         self.steps_done = 0
+        # steps per launch: the plan's cap on the OpenCL backend; the numpy backend (the
+        # reference) steps one at a time. Lowering it (to 1, say) changes no result.
+        self.steps_per_launch = self.plan.steps_per_launch if backend == "opencl" else 1
+        self.launches = 0                    # launches of the step's passes so far
         # a fixed dt, or with an adaptive plan the last step's (0 before the first)
         self.dt = self.plan.dt if self.plan.dt is not None else 0.0
         self._time = 0.0
@@ -172,12 +182,18 @@ class Simulation:
             return self._time                # the sum of the steps taken, in float64
         return self.steps_done * self.dt     # t = k dt exactly: no drift from summing dt
 
-    def _uniforms(self) -> StepUniforms:
-        return StepUniforms(self.dt, self.time, self.steps_done)
+    def _uniforms(self, count: int = 1) -> StepUniforms:
+        return StepUniforms(self.dt, self.time, self.steps_done, count)
 
     def step(self, count: int = 1) -> None:
-        for _ in range(count):
-            self.backend.step(self._uniforms())
+        """Advance ``count`` steps: in launches of up to ``steps_per_launch`` steps (a
+        caller that stops at an output event, like the runner, never has a launch cross
+        it), each bit-identical to that many launches of one step."""
+        while count > 0:
+            k = min(count, self.steps_per_launch)
+            self.backend.step(self._uniforms(k))
+            self.launches += 1
+            count -= k
             if self.plan.adaptive:
                 dt = self.backend.next_dt()
                 if not (dt > 0 and math.isfinite(dt)):
@@ -187,7 +203,7 @@ class Simulation:
                                          step=self.steps_done)
                 self.dt = dt
                 self._time += dt
-            self.steps_done += 1
+            self.steps_done += k
 
     def advance_to(self, t: float) -> None:
         """Step until the clock reaches ``t`` (to within 1e-12 s)."""

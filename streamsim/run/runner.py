@@ -5,7 +5,8 @@ ends (a number of steps, or a simulated time) and when a diagnostics row is
 recorded (every k steps, or every interval of simulated time). The loop steps
 in chunks between events (diagnostics, snapshots, frames; one step at a time
 where the time step is chosen on the device or events fall at simulated
-times). At each snapshot the state is checked for NaN/Inf before it is
+times); ``Simulation.step`` runs a chunk in launches of up to the plan's steps
+per launch, so a fused launch never crosses an event. At each snapshot the state is checked for NaN/Inf before it is
 written, so the last snapshot on disk is always a good one. Every file is
 written atomically (outputs.py). ``--resume`` reloads the run's own copy of
 the scene and options from the output folder and the last snapshot (with the
@@ -264,6 +265,9 @@ def run_json(run: Run, status: str, timings: dict | None, renderer=None) -> dict
             "scene": run.scene.to_dict(), "options": dataclasses.asdict(run.opts),
             "backend": sim.backend_name, "precision": sim.precision, "particles": sim.n,
             "steps_done": sim.steps_done, "time": sim.time,
+            # launches of the step's passes in this process (fewer than the steps where
+            # the plan fuses them: docs/ARCHITECTURE.md, "Several steps per launch")
+            "steps_per_launch": sim.steps_per_launch, "launches": sim.launches,
             "device": dataclasses.asdict(sim.device.info) if sim.device else None,
             "versions": library_versions(), "plan": sim.describe_plan()}
     if timings:

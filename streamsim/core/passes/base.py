@@ -19,10 +19,22 @@ from streamsim.core.build import build_pass, default_local_size
 
 @dataclass
 class StepUniforms:
-    """Per-step uniform values every pass may take."""
+    """Per-launch uniform values every pass may take: the step size, the clock and the
+    step count at the start of the launch, and how many steps the launch advances
+    (``count`` > 1 only for a plan whose passes are all ``multi_step``: plan.py,
+    ``Plan.steps_per_launch``)."""
     dt: float
     time: float
     step: int
+    count: int = 1
+
+    def inner(self, s: int) -> StepUniforms:
+        """The uniforms of inner step ``s`` of a multi-step launch: those a launch of one
+        step after ``step + s`` steps gets (multi-step plans have a fixed dt, and the clock
+        is then (step + s) dt, as Simulation.time computes it)."""
+        if s == 0:
+            return StepUniforms(self.dt, self.time, self.step)
+        return StepUniforms(self.dt, (self.step + s) * self.dt, self.step + s)
 
 
 def set_kernel_args(kernel: cl.Kernel, args) -> None:
@@ -58,6 +70,11 @@ class Pass:
     defines: dict = field(default_factory=dict)
     gather: bool = False           # reads other particles' data (N-body, SPH)
     when: object = None            # a schedule (plan.Every): None runs every step
+    # The kernel advances ``uniforms.count`` steps per launch with each work-item's state
+    # in registers, each inner step exactly as a launch of one step would compute it
+    # (anything that depends on the step index recomputed per inner step). Only a pass
+    # that reads and writes nothing but its own particles' state can say so.
+    multi_step: bool = False
     kernel: cl.Kernel | None = field(default=None, repr=False)
 
     def build(self, context: cl.Context, precision: str) -> None:

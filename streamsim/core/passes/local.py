@@ -1,8 +1,10 @@
 """The per-particle passes: emit, integrate, collide, and their fusion, advance.
 
-They share one argument convention (kernels/particle_io.h): n, dt, P, [seed],
-then the src buffer of each attribute read, then the dst buffer of each
-attribute written, attributes in the order of ``ORDER``.
+They share one argument convention (kernels/particle_io.h): n, [steps], dt, P,
+[seed], then the src buffer of each attribute read, then the dst buffer of each
+attribute written, attributes in the order of ``ORDER``. ``steps`` (a uint) is
+an argument of the multi-step pass only (``advance``: that many steps per
+launch, docs/ARCHITECTURE.md, "Several steps per launch").
 """
 from __future__ import annotations
 
@@ -11,9 +13,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyopencl as cl
 
-from streamsim.core.build import build_pass, default_lanes, default_local_size, lane_defines
+from streamsim.core.build import (
+    build_pass,
+    default_item_blocks,
+    default_lanes,
+    default_local_size,
+    lane_defines,
+)
 from streamsim.core.passes.base import Pass, StepUniforms, global_size, set_kernel_args
 from streamsim.core.passes.local_reference import LocalReference
+from streamsim.errors import StreamsimError
 
 ORDER = ("position", "velocity", "carry", "age", "lifetime", "births")
 
@@ -31,6 +40,9 @@ class LocalPass(Pass):
     uses_seed: bool = False
     integrator: object = None
     lanes: int | None = None        # particles per work-item (kernels/lanes.h); None: the device's
+    # blocks of ``lanes`` particles per work-item, stepped side by side (a multi-step pass
+    # only: advance.cl's ITEM_BLOCKS); None: the device's (build.default_item_blocks)
+    item_blocks: int | None = None
     _p_buffer: cl.Buffer | None = field(default=None, repr=False)
     _tail_kernel: cl.Kernel | None = field(default=None, repr=False)
     _context: cl.Context | None = field(default=None, repr=False)
@@ -40,10 +52,17 @@ class LocalPass(Pass):
         self.real = np.float32 if precision == "float32" else np.float64
         if self.lanes is None:
             self.lanes = default_lanes(context.devices[0], precision)
-        self.kernel = build_pass(context, self.name, {**self.defines, **lane_defines(self.lanes)},
-                                 precision)
+        if not self.multi_step:
+            self.item_blocks = 1
+        elif self.item_blocks is None:
+            self.item_blocks = default_item_blocks(context.devices[0], self.lanes)
+        if self.item_blocks not in (1, 2):
+            raise StreamsimError(f"item_blocks must be 1 or 2, got {self.item_blocks}")
+        blocks = {"ITEM_BLOCKS": self.item_blocks} if self.item_blocks > 1 else {}
+        self.kernel = build_pass(context, self.name,
+                                 {**self.defines, **lane_defines(self.lanes), **blocks}, precision)
         self._context = context      # the one-particle build for a tail is made when first needed
-        self._tail_kernel = self.kernel if self.lanes == 1 else None
+        self._tail_kernel = self.kernel if self.lanes == 1 and self.item_blocks == 1 else None
         host = self.params.astype(self.real)
         self._p_buffer = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                                    hostbuf=host)
@@ -60,6 +79,17 @@ class LocalPass(Pass):
         self._ref = LocalReference(self.defines, self.params, self.integrator, self.real)
 
     def reference(self, arrays, scratch, uniforms):
+        """The numpy twin of one launch: ``uniforms.count`` steps of a multi-step pass,
+        one step at a time (the numpy backend itself launches one step at a time)."""
+        if uniforms.count != 1 and not self.multi_step:
+            raise StreamsimError(f"pass {self.name!r} advances one step per launch, "
+                                 f"asked for {uniforms.count}")
+        state = dict(arrays)
+        for s in range(uniforms.count):
+            state.update(self._reference_step(state, uniforms.inner(s)))
+        return {name: state[name] for name in self.writes}
+
+    def _reference_step(self, arrays, uniforms):
         ref, real = self._ref, self.real
         x, v = arrays["position"], arrays["velocity"]
         c = arrays.get("carry", np.zeros_like(x))
@@ -81,7 +111,13 @@ class LocalPass(Pass):
         return {name: out[name] for name in self.writes}
 
     def arguments(self, state, uniforms: StepUniforms) -> list:
-        args = [np.uint32(state.n), self.real(uniforms.dt), self._p_buffer]
+        args = [np.uint32(state.n)]
+        if self.multi_step:
+            args.append(np.uint32(uniforms.count))
+        elif uniforms.count != 1:
+            raise StreamsimError(f"pass {self.name!r} advances one step per launch, "
+                                 f"asked for {uniforms.count}")
+        args += [self.real(uniforms.dt), self._p_buffer]
         if self.uses_seed:
             args += [np.uint32(self.seed & 0xFFFFFFFF), np.uint32((self.seed >> 32) & 0xFFFFFFFF)]
         args += [state.src(name) for name in self.reads]
@@ -89,17 +125,19 @@ class LocalPass(Pass):
         return args
 
     def enqueue(self, queue, state, uniforms: StepUniforms, local_size: int | None = None):
-        """n // lanes work-items of ``lanes`` particles, then the n % lanes left over, one
-        per work-item at a global offset (both read n and return past it)."""
+        """n // lanes blocks of ``lanes`` particles, ``item_blocks`` per work-item (the last
+        work-item may get one), then the n % lanes left over, one per work-item at a
+        global offset (both read n and return past it)."""
         args = self.arguments(state, uniforms)
         blocks, tail = divmod(state.n, self.lanes)
+        items = -(-blocks // self.item_blocks)
         if local_size is None:
-            local_size = default_local_size(queue.device, max(blocks, tail))
+            local_size = default_local_size(queue.device, max(items, tail))
         local = None if local_size is None else (local_size,)
         event = None
         if blocks:
             set_kernel_args(self.kernel, args)
-            event = cl.enqueue_nd_range_kernel(queue, self.kernel, global_size(blocks, local_size),
+            event = cl.enqueue_nd_range_kernel(queue, self.kernel, global_size(items, local_size),
                                                local)
         if tail:
             kernel = self.tail_kernel()
@@ -109,7 +147,10 @@ class LocalPass(Pass):
         return event
 
     def describe(self) -> dict:
-        return {**super().describe(), "lanes": self.lanes}
+        d = {**super().describe(), "lanes": self.lanes}
+        if self.multi_step:
+            d["multi_step"] = True
+        return d
 
 
 def make_local_passes(attributes, defines: dict, params: np.ndarray, seed: int, fuse: bool,
@@ -120,8 +161,10 @@ def make_local_passes(attributes, defines: dict, params: np.ndarray, seed: int, 
     life = ordered(a for a in attrs if a in ("age", "lifetime", "births"))
     common = dict(params=params, seed=seed, integrator=integrator)
     if fuse:
+        # advance reads and writes only its own particles' state, and loops over
+        # `steps` steps per launch (kernels/particles/advance.cl)
         return [LocalPass("advance", reads=attrs, writes=attrs, defines=dict(defines),
-                          uses_seed=has_emitter, **common)]
+                          uses_seed=has_emitter, multi_step=True, **common)]
     passes = []
     if has_emitter:
         passes.append(LocalPass("emit", reads=attrs, writes=attrs, defines=dict(defines),

@@ -2,7 +2,9 @@
 
 The plan: emit -> integrate (local forces, streamsim/core/params.py) ->
 collide, fused into the one kernel ``advance`` unless the scene says
-``fuse = false`` (bit-identical either way). Attributes exist only when used:
+``fuse = false`` (bit-identical either way); ``advance`` runs up to
+``fuse_steps`` steps per launch (the planner's cap, plan.MAX_STEPS_PER_LAUNCH,
+unless the scene lowers it; bit-identical for any value). Attributes exist only when used:
 ``carry`` with ``compensated = true``; ``age``, ``lifetime``, ``births`` with
 an emitter. Initial states come from the particle layouts
 (streamsim/core/initial.py).
@@ -13,7 +15,7 @@ from streamsim.core.initial import initial_state, particle_count
 from streamsim.core.integrators import get_integrator
 from streamsim.core.params import local_physics
 from streamsim.core.passes.local import make_local_passes
-from streamsim.core.plan import Plan
+from streamsim.core.plan import MAX_STEPS_PER_LAUNCH, Plan
 from streamsim.core.stability import check_fixed_dt
 from streamsim.core.state import AttributeSpec
 from streamsim.errors import SceneError
@@ -64,9 +66,20 @@ class Particles(Family):
         if scene.fuse and len(passes) == 1:
             notes.append("emit, integrate and collide fused into one pass (advance)")
         notes.append(LANES_NOTE)
+        if not scene.fuse:
+            fuse_note = "fuse = false: each pass writes its result to memory"
+        elif scene.fuse_steps == 1:
+            fuse_note = "the scene sets fuse_steps = 1"
+        else:
+            fuse_note = ""
+        cadence = self.cadence(scene)
+        events = (cadence.snapshot_every,) + ((cadence.diagnostics_every,)
+                                              if cadence.diagnostics_every else ())
         return Plan(scene, precision, particle_count(scene), attributes, passes, notes,
                     family=self.name, integrator=scene.integrator, dt=scene.time.dt,
-                    initial_state=lambda: initial_state(scene))
+                    initial_state=lambda: initial_state(scene),
+                    fuse_steps=scene.fuse_steps or MAX_STEPS_PER_LAUNCH,
+                    fuse_steps_note=fuse_note, event_every=tuple(sorted(set(events))))
 
     def check_dt(self, scene, strict: bool = True) -> list[str]:
         return check_fixed_dt(scene, strict)
