@@ -129,11 +129,12 @@ class Plan:
         first step; then the family's ``fuse_steps`` is the cap."""
         if self.adaptive:
             return 1, f"the time step is chosen on the device after every step ({self.dt_scratch})"
+        gathers = [p.name for p in self.passes if p.gather]
+        if gathers:
+            return 1, f"{gathers[0]} reads other particles' state (a gather)"
         if self.prologue:
             return 1, f"{self.prologue[0].name} runs once before the first step"
         for p in self.passes:
-            if p.gather:
-                return 1, f"{p.name} reads other particles' state (a gather)"
             if p.reads_scratch or p.writes_scratch:
                 return 1, f"{p.name} exchanges scratch buffers with other passes"
             if p.when is not None:

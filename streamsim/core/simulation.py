@@ -35,7 +35,7 @@ from streamsim.errors import DeviceError, NumericalError, SceneError
 
 class OpenCLBackend:
     def __init__(self, plan: Plan, device: Device, local_size: int | None,
-                 lanes: int | None = None):
+                 lanes: int | None = None, item_blocks: int | None = None):
         self.plan, self.device, self.local_size = plan, device, local_size
         n = plan.n
         if local_size is not None:
@@ -51,8 +51,11 @@ class OpenCLBackend:
         except cl.MemoryError as exc:
             raise DeviceError(f"device out of memory allocating {total / 2**20:.1f} MiB: {exc}") from None
         for p in plan.all_passes():
-            if lanes is not None and isinstance(p, LocalPass):
-                p.lanes = lanes
+            if isinstance(p, LocalPass):
+                if lanes is not None:
+                    p.lanes = lanes
+                if item_blocks is not None:
+                    p.item_blocks = item_blocks
             p.build(device.context, plan.precision)
         real = np.float32 if plan.precision == "float32" else np.float64
         self._dt_host = np.zeros(1, dtype=real)
@@ -129,7 +132,8 @@ class Simulation:
 
     def __init__(self, scene: Scene | str | Path, backend: str = "opencl",
                  precision: str | None = None, device: Device | str | None = None,
-                 local_size: int | None = None, lanes: int | None = None):
+                 local_size: int | None = None, lanes: int | None = None,
+                 item_blocks: int | None = None):
         from streamsim.families.registry import family_of
         if not isinstance(scene, Scene):
             scene = load_scene(scene)
@@ -162,7 +166,9 @@ class Simulation:
         if backend == "opencl":
             # lanes: particles per work-item of the per-particle passes (kernels/core/lanes.h);
             # None picks the device's (build.default_lanes). Results are the same bits.
-            self.backend = OpenCLBackend(self.plan, self.device, local_size, lanes)
+            # item_blocks: blocks of lanes each work-item of a multi-step pass steps side by
+            # side (advance.cl); None picks the device's (build.default_item_blocks). Same bits.
+            self.backend = OpenCLBackend(self.plan, self.device, local_size, lanes, item_blocks)
         else:
             self.backend = NumpyBackend(self.plan)
         self.steps_done = 0
