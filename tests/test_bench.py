@@ -3,9 +3,11 @@ files and tables they write, the convergence orders, bounded against growing ene
 errors. No assertion on wall-clock times. The long versions (the commands' default sizes)
 are marked slow: python -m pytest -m slow."""
 import json
+import shutil
 
 import pytest
 
+from streamsim.bench import kernel_asm
 from streamsim.cli import main
 from streamsim.run.outputs import read_csv
 
@@ -50,9 +52,57 @@ def test_throughput_writes_rows_per_size_with_a_skip_ratio(throughput):
         assert s["skip"]["ratio"]["median"] > 0
         assert s["skip"]["bit_identical"]                        # engine == hand-written kernel
         assert s["engine"]["bytes_per_particle_step"] == 72      # position, velocity, age, ...
+        assert s["engine"]["steps_per_launch"] == 1
+        f = s["fused"]                                           # several steps per launch
+        assert f["steps_per_launch"] == 64 and f["moved_bytes_per_particle_step"] == 72 / 64
+        assert s["steps_per_repeat"]["fused"] % 64 == 0          # full launches only
+        for key in ("particle_steps_per_s", "effective_gbps", "moved_gbps", "ratio_to_k1",
+                    "fraction_of_triad_bound", "ratio_to_numpy"):
+            assert f[key]["median"] > 0, key
+        assert f["bit_identical_to_k1"] and f["steps_compared"] == 2 * 64 + 3
+        assert 0 < f["resting_fraction"] < 1
     assert r["build"]["cold_s_median"] > 0 and r["build"]["warm_s_median"] > 0
+    if shutil.which("objdump") and r["kernel"].get("device_type", 2) & 2:   # a CPU device
+        k = r["kernel"]
+        assert k["available"], k
+        assert k["particles_per_iteration"] == k["lanes"] * k["item_blocks"]
+        assert 1 < k["instructions_per_particle_step"] < 50
+        if shutil.which("llvm-mca"):
+            assert k["llvm_mca"]["cycles_per_particle_step"] > 0
+            assert r["sizes"][0]["implied_ghz"] > 0
     table = (throughput / "throughput.md").read_text()
     assert "| 2^12 |" in table and "| 2^14 |" in table and "skip ratio" in table
+    assert "| 2^12 | 64 |" in table and "x K = 1" in table and "What limits the fused" in table
+
+
+def test_hot_loop_is_the_call_free_loop_with_the_most_vectors():
+    """kernel_asm's heuristic on a hand-made disassembly: an outer loop with a call, a
+    header loop around the step loop (one vector instruction more: the step loop has
+    over 80% of its vectors, so the step loop is taken), the step loop itself, and a
+    scalar loop."""
+    dis = """0000000000001000 <_pocl_kernel_advance_workgroup_fast>:
+    1000:\tvmovaps (%rax),%zmm1
+    1004:\tcall   2000 <emit_due>
+    1008:\tcmp    %ebx,%r13d
+    100c:\tvaddps %zmm1,%zmm2,%zmm2
+    1010:\tvmulps %zmm2,%zmm3,%zmm3
+    1014:\tnopw   0x0(%rax,%rax,1)
+    1016:\tvsubps %zmm3,%zmm4,%zmm4
+    1018:\tvdivps %zmm4,%zmm6,%zmm6
+    101a:\tvmaxps %zmm6,%zmm7,%zmm7
+    101c:\tjne    100c <_pocl_kernel_advance_workgroup_fast+0xc>
+    1020:\tvaddps %zmm4,%zmm5,%zmm5
+    1024:\tjmp    1008 <_pocl_kernel_advance_workgroup_fast+0x8>
+    1028:\tjmp    1000 <_pocl_kernel_advance_workgroup_fast>
+    102c:\tadd    $0x1,%rcx
+    1030:\tjne    102c <_pocl_kernel_advance_workgroup_fast+0x2c>
+"""
+    fn = kernel_asm._functions(dis)["_pocl_kernel_advance_workgroup_fast"]
+    assert kernel_asm.hot_loop(fn) == ["vaddps %zmm1,%zmm2,%zmm2", "vmulps %zmm2,%zmm3,%zmm3",
+                                       "vsubps %zmm3,%zmm4,%zmm4", "vdivps %zmm4,%zmm6,%zmm6",
+                                       "vmaxps %zmm6,%zmm7,%zmm7",
+                                       "jne    100c <_pocl_kernel_advance_workgroup_fast+0xc>"]
+    assert kernel_asm.hot_loop(fn[-2:]) == []                  # no vectors: no hot loop
 
 
 def test_accuracy_writes_csv_png_and_observed_orders(accuracy):

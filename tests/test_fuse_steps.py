@@ -247,7 +247,7 @@ def test_nan_in_a_fused_run_exits_3_with_the_last_good_snapshot_intact(tmp_path,
     info = json.loads((out / "run.json").read_text())
     assert info["status"].startswith("failed") and info["steps_per_launch"] == 64
     assert info["launches"] == 4 + 1 + 3       # 0-200: 64 64 64 8; 200-250: 50; 250-400: 64 64 22
-    assert sorted(os.listdir(out / "snapshots"))[-1] == "snap_00000200.npz"
+    assert max(os.listdir(out / "snapshots")) == "snap_00000200.npz"
     assert not (out / "final.npz").exists()
     scene = tmp_path / "box1.toml"
     scene.write_text("fuse_steps = 1\n" + (SCENE_DIR / "box.toml").read_text())

@@ -34,7 +34,8 @@ def _positive(kind):
 def cmd_throughput(args) -> int:
     from streamsim.bench.throughput import run
     run(Path(args.out), quick=args.quick, sizes=args.sizes, repeats=args.repeats,
-        min_seconds=args.min_seconds, build_repeats=args.build_repeats, device=args.device)
+        min_seconds=args.min_seconds, build_repeats=args.build_repeats, device=args.device,
+        fuse_steps=args.fuse_steps)
     return 0
 
 
@@ -76,6 +77,9 @@ def add_bench_parser(subparsers) -> None:
                    help="shortest timed repeat of each case (default 0.3 s)")
     q.add_argument("--build-repeats", type=_positive(int), default=None,
                    help="cold/warm build pairs in fresh processes (default 3; quick 1)")
+    q.add_argument("--fuse-steps", type=_positive(int), default=0,
+                   help="steps per launch of the fused case (default: the planner's cap, 64; "
+                        "the scene key fuse_steps, at most 1024)")
 
     q = sub.add_parser("accuracy", help="run time against error on problems with exact "
                                         "solutions; convergence orders; Pareto front")

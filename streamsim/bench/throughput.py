@@ -3,7 +3,8 @@
 What runs, at each N (default 2^16, 2^18, 2^20, 2^22), in one process:
 
 * **engine**: a fountain scene through ``Simulation.step`` + ``finish`` (float32,
-  symplectic Euler, the fused ``advance`` pass): a point emitter (cone 15 deg,
+  symplectic Euler, the fused ``advance`` pass) at one step per launch
+  (``fuse_steps = 1``, K = 1: the state read and written every step): a point emitter (cone 15 deg,
   speed 4-5 m/s, lifetimes 1.5-2.5 s), gravity, linear drag k = 0.1 /s and an
   absorbing ground plane (restitution 0, friction 1: a particle stops where it
   lands), dt = 1 ms. It is the physics of ``NumpyFountain`` with its
@@ -20,6 +21,17 @@ What runs, at each N (default 2^16, 2^18, 2^20, 2^22), in one process:
   the tangential velocity on contact; a partial friction on a resting layer
   makes float32 subnormals after ~840 contacts, ~100x slower in numpy and in
   PoCL alike (bench/README.md).
+* **fused**: the same scene and start at the planner's steps per launch (K = 64,
+  plan.MAX_STEPS_PER_LAUNCH; ``--fuse-steps`` picks another): each launch reads and
+  writes the state once for K steps (docs/ARCHITECTURE.md, "Several steps per
+  launch"). Its effective GB/s counts the bytes a one-step-per-launch kernel would
+  have to move for the same rate (72 B per particle-step), so that its ratio to the
+  triad is the ratio to the *triad-bound rate* of the one-step design; the bytes it
+  really moves are 72 / K per particle-step (moved GB/s). After the timing, both
+  engines step the same start 2K + 3 steps, which must give the same bits. What
+  limits it: the instructions of its step loop in PoCL's compiled binary and
+  llvm-mca's model of them (streamsim/bench/kernel_asm.py), set against the
+  measured rate.
 * **numpy**: ``NumpyFountain``, the careful numpy implementation (ufuncs into
   preallocated arrays, cache blocking, gather/scatter of the plane hits).
 * **triad**: the STREAM triad on the same OpenCL device (streamsim/bench/bandwidth.py)
@@ -29,11 +41,13 @@ What runs, at each N (default 2^16, 2^18, 2^20, 2^22), in one process:
   ``kernels/bench_gravity.cl``, the minimal hand-written kernel (one pass,
   v += dt g; x += dt v on packed (N, 3) arrays). Same start, same step count:
   the final states must be bit-identical (reported), and the speed ratio is
-  engine / hand-written.
+  engine / hand-written. Both run one step per launch (the engine at
+  ``fuse_steps = 1``), so the ratio measures what the plan adds to the same
+  loads, stores and arithmetic.
 
 Each case gets an untimed warm-up (build, first touch), then ``repeats``
-rounds run the five cases back to back; a case's repeat runs enough steps to
-last ``min_seconds``. Ratios are per round (both sides under the same machine
+rounds run the six cases back to back; a case's repeat runs enough steps to
+last ``min_seconds`` (the fused engine: a multiple of K, every launch full). Ratios are per round (both sides under the same machine
 load), then the median is taken. Effective GB/s uses the bytes the plan says
 one step moves (``describe_plan()["bytes_per_particle_step"]``: every
 attribute read once and written once) for the engine, and NumpyFountain's own
@@ -48,7 +62,7 @@ import time
 import numpy as np
 import pyopencl as cl
 
-from streamsim.bench import build_times
+from streamsim.bench import build_times, kernel_asm
 from streamsim.bench.bandwidth import OpenCLTriad
 from streamsim.bench.common import Progress, environment, log, md_table, sig, stats
 from streamsim.bench.fountain_numpy import FountainEmitter, NumpyFountain
@@ -72,7 +86,8 @@ K_LINEAR = 0.1
 RESTITUTION, FRICTION = 0.0, 1.0     # an absorbing ground: see the module docstring
 EMITTER = FountainEmitter()
 PRECISION = "float32"
-TARGETS = {"n": 1 << 20, "ratio_to_numpy": 4.0, "fraction_of_triad": 0.80, "skip_ratio": 0.95}
+TARGETS = {"n": 1 << 20, "ratio_to_numpy": 4.0, "fraction_of_triad": 0.80, "skip_ratio": 0.95,
+           "fused_over_k1": 2.5}
 
 DEFAULT = {"sizes": [16, 18, 20, 22], "repeats": 11, "big_repeats": 7, "min_seconds": 0.3,
            "build_repeats": 3}
@@ -81,12 +96,14 @@ QUICK = {"sizes": [12, 14], "repeats": 3, "big_repeats": 3, "min_seconds": 0.02,
 BIG = 1 << 21           # from this size on, ``big_repeats`` rounds
 
 
-def fountain_scene(n: int) -> dict:
-    """The engine's twin of NumpyFountain(n, emitter=FountainEmitter()) as a scene dict."""
+def fountain_scene(n: int, fuse_steps: int = 0) -> dict:
+    """The engine's twin of NumpyFountain(n, emitter=FountainEmitter()) as a scene dict, at
+    ``fuse_steps`` steps per launch at most (0: the planner's cap)."""
     e = EMITTER
     return {
         "description": "bench throughput: point-emitter fountain, gravity, linear drag, ground",
         "integrator": "symplectic_euler", "precision": PRECISION, "seed": 1,
+        "fuse_steps": fuse_steps,
         "particles": {"count": n},
         "time": {"dt": DT, "steps": 0},
         "emitter": {"shape": "point", "center": list(e.center), "direction": list(e.direction),
@@ -102,6 +119,7 @@ def gravity_scene(n: int) -> dict:
     """Gravity only: the plan compiles every other term out (the skip check)."""
     return {"description": "bench throughput: gravity only (skip check)",
             "integrator": "symplectic_euler", "precision": PRECISION, "seed": 2,
+            "fuse_steps": 1,          # one step per launch, as the hand-written kernel
             "particles": {"count": n, "layout": "random_box", "min": [-1, 0, -1],
                           "max": [1, 2, 1], "velocity_spread": 1.0},
             "time": {"dt": DT, "steps": 0},
@@ -145,6 +163,7 @@ class EngineCase:
             self.sim.restore(start, 0)
         self.n = self.sim.n
         self.bytes_per_particle = self.sim.describe_plan()["bytes_per_particle_step"]
+        self.k = self.sim.steps_per_launch
 
     def run(self, steps: int) -> float:
         t0 = time.perf_counter()
@@ -203,12 +222,23 @@ def _steps_for(case, min_seconds: float) -> int:
     return max(1, math.ceil(min_seconds / max(t, 1e-7)))
 
 
-def measure_size(n: int, device, repeats: int, min_seconds: float, progress=None) -> dict:
+def same_bits(a: EngineCase, b: EngineCase, start: dict, steps: int) -> bool:
+    """Both engines from ``start``, ``steps`` steps each: the same bits?"""
+    for case in (a, b):
+        case.sim.restore(start, 0)
+        case.sim.step(steps)
+    x, y = a.sim.state(), b.sim.state()
+    return all(x[k].tobytes() == y[k].tobytes() for k in x)
+
+
+def measure_size(n: int, device, repeats: int, min_seconds: float, progress=None,
+                 fuse_steps: int = 0) -> dict:
     numpy_case = NumpyCase(n)
-    start = {"position": numpy_case.sim.position, "velocity": numpy_case.sim.velocity,
-             "age": numpy_case.sim.age, "lifetime": numpy_case.sim.lifetime,
-             "births": np.ones(n, np.uint32)}
-    engine = EngineCase(fountain_scene(n), device, start)
+    start = {"position": numpy_case.sim.position.copy(),
+             "velocity": numpy_case.sim.velocity.copy(), "age": numpy_case.sim.age.copy(),
+             "lifetime": numpy_case.sim.lifetime.copy(), "births": np.ones(n, np.uint32)}
+    engine = EngineCase(fountain_scene(n, fuse_steps=1), device, start)
+    fused = EngineCase(fountain_scene(n, fuse_steps=fuse_steps), device, start)
     gravity = EngineCase(gravity_scene(n), device)
     g0 = gravity.sim.state()
     hand = HandGravity(device, g0["position"], g0["velocity"])
@@ -217,16 +247,20 @@ def measure_size(n: int, device, repeats: int, min_seconds: float, progress=None
     # Warm-up (not timed): first touch of every buffer, PoCL's first launch of each kernel.
     for case in (engine, numpy_case, gravity, hand):
         case.run(2)
+    fused.run(2 * fused.k)
     triad.calibrate(warmup=3, min_seconds=min_seconds / 4)
     k_engine = _steps_for(engine, min_seconds)
+    t = fused.run(4 * fused.k) / (4 * fused.k)            # full launches only
+    k_fused = fused.k * max(1, math.ceil(min_seconds / max(t, 1e-9) / fused.k))
     k_numpy = _steps_for(numpy_case, min_seconds)
     k_gravity = _steps_for(gravity, min_seconds / 2)
     hand.run(gravity.sim.steps_done - 2)        # the hand kernel catches up: same step count
 
-    rates = {"engine": [], "numpy": [], "gravity": [], "hand": []}
+    rates = {"engine": [], "fused": [], "numpy": [], "gravity": [], "hand": []}
     triad_gbps = []
     for r in range(repeats):
         rates["engine"].append(k_engine / engine.run(k_engine))
+        rates["fused"].append(k_fused / fused.run(k_fused))
         rates["numpy"].append(k_numpy / numpy_case.run(k_numpy))
         triad_gbps.append(triad.repeat())
         rates["gravity"].append(k_gravity / gravity.run(k_gravity))
@@ -238,18 +272,35 @@ def measure_size(n: int, device, repeats: int, min_seconds: float, progress=None
     a = {k: np.asarray(v) for k, v in rates.items()}
     tri = np.asarray(triad_gbps)
     engine_gbps = a["engine"] * engine.bytes_per_particle * n / 1e9
+    # the bytes one step per launch would move at the fused rate, and those it moves
+    fused_gbps = a["fused"] * fused.bytes_per_particle * n / 1e9
     numpy_gbps = a["numpy"] * numpy_case.bytes_per_particle * n / 1e9
     got, want = gravity.sim.state(), hand.state()
     identical = all(np.array_equal(got[k], want[k]) for k in ("position", "velocity"))
+    resting = {"engine": engine.resting(), "fused": fused.resting()}
+    fused_identical = same_bits(fused, engine, start, 2 * fused.k + 3)
     return {
         "n": n, "log2_n": int(round(math.log2(n))), "repeats": repeats,
-        "steps_per_repeat": {"engine": k_engine, "numpy": k_numpy, "gravity": k_gravity},
-        "engine": {"steps_per_s": stats(a["engine"]),
+        "steps_per_repeat": {"engine": k_engine, "fused": k_fused, "numpy": k_numpy,
+                             "gravity": k_gravity},
+        "engine": {"steps_per_launch": engine.k, "steps_per_s": stats(a["engine"]),
                    "particle_steps_per_s": stats(a["engine"] * n),
                    "gbps": stats(engine_gbps),
                    "bytes_per_particle_step": engine.bytes_per_particle,
                    "setup_s": engine.setup_s, "in_process_build_s": engine.build_s,
-                   "resting_fraction": engine.resting()},
+                   "resting_fraction": resting["engine"]},
+        "fused": {"steps_per_launch": fused.k, "steps_per_s": stats(a["fused"]),
+                  "particle_steps_per_s": stats(a["fused"] * n),
+                  "effective_gbps": stats(fused_gbps),
+                  "moved_gbps": stats(fused_gbps / fused.k),
+                  "bytes_per_particle_step": fused.bytes_per_particle,
+                  "moved_bytes_per_particle_step": fused.bytes_per_particle / fused.k,
+                  "resting_fraction": resting["fused"],
+                  "ratio_to_k1": stats(a["fused"] / a["engine"]),
+                  "fraction_of_triad_bound": stats(fused_gbps / tri),
+                  "ratio_to_numpy": stats(a["fused"] / a["numpy"]),
+                  "bit_identical_to_k1": fused_identical,
+                  "steps_compared": 2 * fused.k + 3},
         "numpy": {"steps_per_s": stats(a["numpy"]),
                   "particle_steps_per_s": stats(a["numpy"] * n), "gbps": stats(numpy_gbps),
                   "bytes_per_particle_step": numpy_case.bytes_per_particle,
@@ -283,21 +334,82 @@ def _row(r: dict) -> list:
             f"{e['resting_fraction']:.2f} / {nump['resting_fraction']:.2f}"]
 
 
-HEADERS = ["N", "engine Mparticle-steps/s (IQR)", "engine GB/s", "triad GB/s", "x triad",
+HEADERS = ["N", "K = 1 Mparticle-steps/s (IQR)", "K = 1 GB/s", "triad GB/s", "x triad",
            "numpy Mparticle-steps/s (IQR)", "numpy GB/s", "x numpy (IQR)",
            "skip ratio (IQR)", "resting engine / numpy"]
+
+
+def _fused_row(r: dict) -> list:
+    f = r["fused"]
+
+    def med_iqr(s, scale=1.0, digits=3):
+        return (f"{sig(s['median'] * scale, digits)} ({sig(s['p25'] * scale, digits)}-"
+                f"{sig(s['p75'] * scale, digits)})")
+    clock = r.get("implied_ghz")
+    return [f"2^{r['log2_n']}", f["steps_per_launch"],
+            med_iqr(f["particle_steps_per_s"], 1e-6), med_iqr(f["ratio_to_k1"], digits=2),
+            sig(f["effective_gbps"]["median"]), sig(f["moved_gbps"]["median"]),
+            sig(f["fraction_of_triad_bound"]["median"], 2),
+            sig(f["ratio_to_numpy"]["median"], 2),
+            "-" if clock is None else sig(clock, 2),
+            "yes" if f["bit_identical_to_k1"] else "NO (!)"]
+
+
+FUSED_HEADERS = ["N", "K", "fused Mparticle-steps/s (IQR)", "x K = 1 (IQR)",
+                 "effective GB/s", "moved GB/s", "x triad-bound rate", "x numpy",
+                 "implied GHz", "same bits as K = 1"]
+
+
+def implied_ghz(rate: float, analysis: dict, compute_units: int) -> float | None:
+    """The clock at which the modelled step loop (llvm-mca cycles per particle-step) would
+    give ``rate`` particle-steps/s on ``compute_units`` cores: near the core clock, the
+    fused kernel runs as fast as its instructions issue (it is compute-bound)."""
+    mca = analysis.get("llvm_mca") or {}
+    cycles = mca.get("cycles_per_particle_step")
+    return None if not cycles else rate / compute_units * cycles / 1e9
+
+
+def limit_text(a: dict) -> str:
+    """One paragraph: what the fused kernel's step loop is made of and what bounds it."""
+    if not a.get("available"):
+        return f"What limits the fused kernel: not analysed ({a.get('why')})."
+    text = (f"What limits the fused kernel: its step loop in PoCL's binary (`objdump -d`, "
+            f"{a['particles_per_iteration']} particles per iteration: {a['lanes']} lanes x "
+            f"{a['item_blocks']} blocks) is {sig(a['instructions_per_particle_step'])} "
+            f"instructions per particle-step, {sig(a['vector_instructions_per_particle_step'])} "
+            "of them on full-width vectors")
+    mca = a.get("llvm_mca") or {}
+    if mca.get("cycles_per_particle_step"):
+        text += (f"; llvm-mca models {sig(mca['cycles_per_particle_step'])} cycles per "
+                 f"particle-step (throughput bound {sig(mca['bound_cycles_per_particle_step'])}"
+                 f", busiest: {', '.join(mca['busiest']) or '-'}). The implied GHz column is "
+                 "the clock at which that model gives the measured rate on every compute "
+                 "unit: near the core clock, the kernel is bound by the issue of its vector "
+                 "instructions, not by memory.")
+    else:
+        text += " (llvm-mca not available: no cycle model)."
+    return text
 
 
 def report(result: dict) -> str:
     rows = [_row(r) for r in result["sizes"]]
     b = result["build"]
     first = result["sizes"][0]
+    k = first["fused"]["steps_per_launch"]
     lines = [f"## streamsim bench throughput ({result['device']})", "",
              f"Fountain pipeline, {PRECISION}, symplectic Euler, dt = {DT:g} s, fused `advance` "
-             f"pass, {first['engine']['bytes_per_particle_step']} B/particle-step (plan); numpy "
-             f"model {first['numpy']['bytes_per_particle_step']} B. Medians over repeats "
-             "(IQR in brackets); ratios per repeat, then the median.", "",
-             md_table(HEADERS, rows), "",
+             f"pass, {first['engine']['bytes_per_particle_step']} B/particle-step at one step "
+             f"per launch (K = 1, plan); numpy model {first['numpy']['bytes_per_particle_step']} "
+             "B. Medians over repeats (IQR in brackets); ratios per repeat, then the median.",
+             "", md_table(HEADERS, rows), "",
+             (f"Several steps per launch: K = {k} (the state in registers between the steps, "
+              f"{sig(first['fused']['moved_bytes_per_particle_step'])} B moved per "
+              f"particle-step). Effective GB/s: the fused rate x "
+              f"{first['fused']['bytes_per_particle_step']} B, the traffic one step per launch "
+              "would need for it; x triad-bound rate: that over the triad (the K = 1 design's "
+              "ceiling); moved GB/s: what the fused kernel moves."),
+             "", md_table(FUSED_HEADERS, [_fused_row(r) for r in result["sizes"]]), "",
+             limit_text(result.get("kernel", {})), "",
              f"Kernel build of the fountain plan ({', '.join(b['passes'])}): cold "
              f"{b['cold_s_median']:.3f} s, warm {b['warm_s_median']:.3f} s (medians of "
              f"{len(b['cold_s'])}, fresh processes).",
@@ -312,13 +424,15 @@ def report(result: dict) -> str:
         lines.append(f"Targets at N = 2^{int(math.log2(t['n']))}: x numpy "
                      f"{verdict(t['ratio_to_numpy'], 'ratio_to_numpy', t['ratio_met'])}, x triad "
                      f"{verdict(t['fraction_of_triad'], 'fraction_of_triad', t['fraction_met'])}, "
-                     f"skip ratio {verdict(t['skip_ratio'], 'skip_ratio', t['skip_met'])}.")
+                     f"skip ratio {verdict(t['skip_ratio'], 'skip_ratio', t['skip_met'])}, "
+                     f"fused x K = 1 "
+                     f"{verdict(t['fused_over_k1'], 'fused_over_k1', t['fused_met'])}.")
     return "\n".join(lines)
 
 
 def run(out, quick: bool = False, sizes=None, repeats: int | None = None,
         min_seconds: float | None = None, build_repeats: int | None = None,
-        device=None) -> dict:
+        device=None, fuse_steps: int = 0) -> dict:
     cfg = dict(QUICK if quick else DEFAULT)
     for key, value in (("sizes", sizes), ("repeats", repeats), ("min_seconds", min_seconds),
                        ("build_repeats", build_repeats)):
@@ -336,10 +450,16 @@ def run(out, quick: bool = False, sizes=None, repeats: int | None = None,
     log(f"build times: {cfg['build_repeats']} cold/warm pair(s) in fresh processes")
     result["build"] = build_times.measure(cfg["build_repeats"], scene=fountain_scene(1024),
                                           precision=PRECISION, device=device)
+    log("the fused kernel's step loop: objdump and llvm-mca of PoCL's binary")
+    result["kernel"] = kernel_asm.analyse_fused_step(fountain_scene(0, fuse_steps), PRECISION,
+                                                     device)
     progress = Progress(sum(plan_repeats), "bench throughput")
     try:
         for n, reps in zip(ns, plan_repeats):
-            result["sizes"].append(measure_size(n, dev, reps, cfg["min_seconds"], progress))
+            r = measure_size(n, dev, reps, cfg["min_seconds"], progress, fuse_steps)
+            r["implied_ghz"] = implied_ghz(r["fused"]["particle_steps_per_s"]["median"],
+                                           result["kernel"], dev.cl_device.max_compute_units)
+            result["sizes"].append(r)
     finally:
         progress.close()
     at = next((r for r in result["sizes"] if r["n"] == TARGETS["n"]), None)
@@ -347,11 +467,13 @@ def run(out, quick: bool = False, sizes=None, repeats: int | None = None,
         ratio = at["ratio_to_numpy"]["median"]
         frac = at["fraction_of_triad"]["median"]
         skip = at["skip"]["ratio"]["median"]
+        fused = at["fused"]["ratio_to_k1"]["median"]
         result["targets"] = {"n": at["n"], "ratio_to_numpy": ratio, "fraction_of_triad": frac,
-                             "skip_ratio": skip,
+                             "skip_ratio": skip, "fused_over_k1": fused,
                              "ratio_met": ratio >= TARGETS["ratio_to_numpy"],
                              "fraction_met": frac >= TARGETS["fraction_of_triad"],
-                             "skip_met": skip >= TARGETS["skip_ratio"]}
+                             "skip_met": skip >= TARGETS["skip_ratio"],
+                             "fused_met": fused >= TARGETS["fused_over_k1"]}
     text = report(result)
     result["table"] = text
     write_json(out / "throughput.json", result)
