@@ -121,6 +121,20 @@ def test_lanes_blocks_and_work_groups_give_the_same_bits(device):
                          f"local_size={local_size}")
 
 
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_a_k_step_launch_follows_the_stream_rule(device, precision):
+    """Outputs pre-filled with a sentinel are all written, inputs untouched
+    (tests/test_stream_rule.py's check), for one launch of 7 steps."""
+    from test_stream_rule import _check_one
+    d = scene_dict(("emitter", "boundaries"), "leapfrog", compensated=True)
+    d["particles"]["count"] = N_WITH_TAIL
+    sim = Simulation(scene_from_dict(d), precision=precision, device=device)
+    sim.step(3)
+    (p,) = sim.plan.passes
+    assert p.multi_step
+    _check_one(p, sim.device_state, device.queue, sim._uniforms(7))
+
+
 def test_the_numpy_twin_of_a_k_step_launch_is_k_one_step_launches():
     """LocalPass.reference runs ``count`` steps; the numpy backend itself steps one at a
     time, whatever the plan's cap."""
