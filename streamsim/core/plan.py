@@ -192,7 +192,6 @@ class Plan:
             "notes": list(self.notes),
         })
 
-
     def _describe_fusion(self, shape) -> dict:
         k, why = self.step_fusion()
         b = self.bytes_per_particle_step(shape)

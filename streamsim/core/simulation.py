@@ -30,7 +30,7 @@ from streamsim.core.passes.local import LocalPass
 from streamsim.core.plan import BACKENDS, Plan, PlanDescription
 from streamsim.core.scene import Scene, load_scene
 from streamsim.core.state import DeviceState
-from streamsim.errors import DeviceError, NumericalError, SceneError
+from streamsim.errors import DeviceError, NumericalError, SceneError, StreamsimError
 
 
 class OpenCLBackend:
@@ -197,6 +197,9 @@ class Simulation:
         it), each bit-identical to that many launches of one step."""
         while count > 0:
             k = min(count, self.steps_per_launch)
+            if k > 1 and self.plan.steps_per_launch == 1:   # a pass would ignore the count
+                raise StreamsimError(f"steps_per_launch = {self.steps_per_launch}: this plan "
+                                     f"runs one step per launch ({self.plan.step_fusion()[1]})")
             self.backend.step(self._uniforms(k))
             self.launches += 1
             count -= k
