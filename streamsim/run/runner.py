@@ -100,11 +100,13 @@ def last_snapshot(out: Path) -> Path | None:
 
 def scene_hash(scene: Scene, opts: RunOptions) -> str:
     """A hash of what determines a run's results: the resolved scene (its run length
-    aside, which --steps may extend on resume) and the backend."""
+    aside, which --steps may extend on resume, and ``fuse_steps``, which changes how many
+    steps a launch takes but not one bit of the results) and the backend."""
     import hashlib
     import json
     d = scene.to_dict()
     d.pop("path", None)
+    d.pop("fuse_steps", None)
     if d.get("time"):
         d["time"] = dict(d["time"], steps=None)
     text = json.dumps({"scene": d, "backend": opts.backend}, sort_keys=True, default=str)
