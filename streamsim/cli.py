@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -248,13 +249,53 @@ def _on_sigterm(signum, frame):
     raise Terminated("SIGTERM")
 
 
+# a signal's handler waits for Python; a long kernel launch may not (the environment
+# variable is a test aid)
+GRACE_S = float(os.environ.get("STREAMSIM_SIGNAL_GRACE_S", "10"))
+_WAKEUP: list = []
+
+
+def _watch_signals() -> None:
+    """Python runs a signal handler only between bytecodes, so a run inside one long
+    kernel launch (a large N-body gather) would not stop for SIGINT/SIGTERM until the
+    launch ends. The C-level handler also writes the signal number to a wakeup socket;
+    this thread sees it at once and, if the run has not stopped within GRACE_S (with
+    run.json saying "interrupted"), ends the process: the last snapshot stays good, as
+    after a kill -9, and --resume continues from it."""
+    import socket
+    import threading
+    import time
+    reader, writer = socket.socketpair()
+    writer.setblocking(False)
+    try:
+        signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+    except ValueError:                       # not the main thread
+        return
+    # Both ends must live as long as the process: the C handler writes to the fd number,
+    # and a closed socket's number is reused (a signal byte once landed in pyopencl's
+    # SQLite cache that way).
+    _WAKEUP.extend((reader, writer))
+
+    def watch():
+        while True:
+            data = reader.recv(1)
+            if data and data[0] in (signal.SIGINT, signal.SIGTERM):
+                time.sleep(GRACE_S)
+                _log(f"streamsim: stopped by {signal.Signals(data[0]).name} inside a kernel "
+                     "launch; --resume continues from the last snapshot")
+                os._exit(143 if data[0] == signal.SIGTERM else 130)
+
+    threading.Thread(target=watch, name="streamsim-signals", daemon=True).start()
+
+
 def main(argv=None) -> int:
-    import signal
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
             signal.signal(signal.SIGTERM, _on_sigterm)
+            if args.command == "run":
+                _watch_signals()
     except ValueError:                       # not the main thread (e.g. inside a worker)
         pass
     try:

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 
 import pyopencl as cl
 
-from streamsim.errors import StreamsimError
+from streamsim.errors import DeviceError, StreamsimError
 from streamsim.resources import KERNEL_DIR, KERNEL_FOLDERS, kernel_source
 
 PRECISIONS = {"float32": "float", "float64": "double"}
@@ -138,4 +138,20 @@ def build_program(ctx: cl.Context, name: str, defines: Mapping[str, object] | No
 def build_pass(ctx: cl.Context, name: str, defines: Mapping[str, object] | None = None,
                precision: str = "float32") -> cl.Kernel:
     """The kernel ``name`` from ``kernels/<family>/name.cl`` (kernel named like its file)."""
-    return cl.Kernel(build_program(ctx, name, defines, precision), name)
+    import sqlite3
+    try:
+        return cl.Kernel(build_program(ctx, name, defines, precision), name)
+    except sqlite3.DatabaseError as exc:
+        # pyopencl keeps its kernel caches in SQLite files (pytools.persistent_dict); a
+        # damaged one (a disk error, a killed writer) fails every build the same way
+        raise DeviceError(f"pyopencl's kernel cache is damaged ({exc}); delete the "
+                          f"pdict-*pyopencl* files in {_pytools_cache_dir()} and run again") \
+            from None
+
+
+def _pytools_cache_dir() -> str:
+    try:
+        import platformdirs
+        return platformdirs.user_cache_dir("pytools", "pytools")
+    except ImportError:
+        return "~/.cache/pytools"

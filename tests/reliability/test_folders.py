@@ -83,3 +83,38 @@ def test_a_failed_run_says_so_and_keeps_its_last_good_snapshot(tmp_path, capsys)
     assert meta["status"].startswith("failed: non-finite position")
     snaps = sorted(p.name for p in (out / "snapshots").iterdir())
     assert snaps[-1] == "snap_00000020.npz" and not (out / "final.npz").exists()
+
+
+def test_sigterm_stops_a_run_inside_a_long_kernel_launch(tmp_path):
+    """One N-body gather of 60000 bodies is a launch of seconds: Python cannot run the
+    SIGTERM handler until it returns, so the signal watcher ends the process after the
+    grace period instead (cli._watch_signals)."""
+    import os
+    scene = write(tmp_path, "nbody.toml", """description = "a long gather"
+integrator = "leapfrog"
+[particles]
+count = 60000
+[time]
+dt = 1e-4
+steps = 1000
+[nbody]
+[generator]
+type = "plummer"
+[output]
+every = 1000
+""")
+    env = dict(os.environ, STREAMSIM_SIGNAL_GRACE_S="0.5")
+    proc = subprocess.Popen([sys.executable, "-m", "streamsim.cli", "run", str(scene), "--out",
+                             str(tmp_path / "o"), "--quiet"], stderr=subprocess.PIPE,
+                            text=True, env=env)
+    deadline = time.monotonic() + 120
+    while not (tmp_path / "o" / "run.json").exists():
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    time.sleep(0.3)                            # inside a gather now
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 143
+    assert time.monotonic() - t0 < 5           # not after the launches still to come
+    assert (tmp_path / "o" / "snapshots" / "snap_00000000.npz").exists()
