@@ -20,7 +20,10 @@ def _log(msg: str) -> None:
 
 
 def _positive_int(text):
-    value = int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
     return value
@@ -62,6 +65,10 @@ def cmd_run(args) -> int:
                       render=args.render, video=args.video, width=args.width,
                       height=args.height, inject_nan=args.inject_nan,
                       allow_unstable=args.allow_unstable, force=args.force)
+    if args.out == "":
+        raise SceneError("--out: must not be empty")
+    if (args.width is not None or args.height is not None) and not (args.render or args.video):
+        raise SceneError("--width/--height: size the frames of --render or --video; give one")
     if args.resume:
         given = [f"--{name.replace('_', '-')}" for name in RESULT_OPTIONS
                  if getattr(args, name) not in (None, False)]
@@ -112,6 +119,7 @@ def cmd_plan(args) -> int:
     if args.backend not in plan.backends:
         raise SceneError(f"{scene.path}: --backend {args.backend}: {plan.backend_note}")
     description = plan.describe()
+    _warn_what_run_refuses(scene, plan, args.backend)
     if args.render:
         refusal = family_of(scene).render_refusal(scene)
         if refusal:
@@ -123,6 +131,19 @@ def cmd_plan(args) -> int:
     else:
         print(description)
     return 0
+
+
+def _warn_what_run_refuses(scene, plan, backend: str) -> None:
+    """`streamsim plan` describes any valid scene; where `streamsim run` would refuse it
+    (the dt check, the memory budget), say so on stderr without failing."""
+    from streamsim.core.memory import check_budget
+    from streamsim.families.registry import family_of
+    for check in (lambda: family_of(scene).check_dt(scene, strict=True),
+                  lambda: check_budget(plan, backend)):
+        try:
+            check()
+        except (StreamsimError, OverflowError, ZeroDivisionError, ValueError) as exc:
+            _log(f"warning: streamsim run would refuse this scene: {exc}")
 
 
 def cmd_list(args) -> int:
@@ -251,7 +272,7 @@ def _on_sigterm(signum, frame):
 
 # a signal's handler waits for Python; a long kernel launch may not (the environment
 # variable is a test aid)
-GRACE_S = float(os.environ.get("STREAMSIM_SIGNAL_GRACE_S", "10"))
+GRACE_S = float(os.environ.get("STREAMSIM_SIGNAL_GRACE_S", "5"))
 _WAKEUP: list = []
 
 
@@ -307,9 +328,13 @@ def main(argv=None) -> int:
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - no flush error at exit
         return 0
     except KeyboardInterrupt as exc:
-        _log(f"streamsim: interrupted ({exc or 'SIGINT'}; files on disk are complete: every "
-             "write is atomic, and --resume continues from the last snapshot)")
+        _log(f"streamsim: interrupted ({str(exc) or 'SIGINT'}; files on disk are complete: "
+             "every write is atomic, and --resume continues from the last snapshot)")
         return 143 if isinstance(exc, Terminated) else 130
+    except OSError as exc:                   # a full disk, a vanished folder: no traceback
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        _log(f"streamsim: error: {where}{exc.strerror or exc}")
+        return 1
 
 
 if __name__ == "__main__":

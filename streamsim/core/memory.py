@@ -40,7 +40,9 @@ def host_available() -> tuple[int, str]:
                 used = int(f.read().split()[0]) * resource.getpagesize()
         except OSError:
             pass
-        limits.append((max(soft - used, 0), "the address-space limit (ulimit -v)"))
+        limits.append((max(soft - used, 0), f"the address-space limit (ulimit -v "
+                       f"{soft / 2**30:.2f} GiB, of which this process, the OpenCL runtime "
+                       f"included, already maps {used / 2**30:.2f} GiB)"))
     if not limits:
         return 2**63, "no known limit"
     return min(limits)

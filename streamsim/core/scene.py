@@ -313,7 +313,14 @@ def scene_from_dict(data: dict, path: str = "<scene>") -> Scene:
             if key in GENERIC_TABLES and key not in family.generic_tables:
                 raise SceneError(f"{key}: {family.refuses(key)}")
         top_keys = {k: v for k, v in data.items() if k not in GENERIC_TABLES and k not in own}
-        top = parse(_Top, top_keys, "")
+        try:
+            top = parse(_Top, top_keys, "")
+        except SceneError as exc:
+            if "unknown key" in str(exc):
+                tables = sorted(family.generic_tables | own)
+                raise SceneError(f"{exc}; tables of a {family.name} scene: "
+                                 f"{', '.join(tables)}") from None
+            raise
         if top.integrator not in INTEGRATORS:
             raise SceneError(f"integrator: must be one of {', '.join(INTEGRATORS)}; "
                              f"got {top.integrator!r}")

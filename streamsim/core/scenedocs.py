@@ -34,17 +34,24 @@ def _table(rows) -> str:
     return "\n".join(out)
 
 
+def _doc(cls) -> str:
+    """The class's own docstring; a dataclass without one gets its signature as __doc__,
+    which is no documentation."""
+    doc = (cls.__doc__ or "").strip()
+    return "" if doc.startswith(f"{cls.__name__}(") else doc
+
+
 def scene_docs() -> str:
     parts = [INTRO, "## Top-level keys", _table(describe(_Top)),
              "Integrators: " + ", ".join(
                  f"`{k}` (order {v.order}{', symplectic' if v.symplectic else ''})"
                  for k, v in INTEGRATORS.items()) + "."]
     for name, cls in SECTIONS.items():
-        parts += [f"## [{name}]", (cls.__doc__ or "").strip(), _table(describe(cls))]
+        parts += [f"## [{name}]", _doc(cls), _table(describe(cls))]
     for title, types in (("forces", FORCE_TYPES), ("boundaries", BOUNDARY_TYPES)):
         parts.append(f"## [[{title}]]\nAn array of tables; `type` selects the kind.")
         for key, cls in types.items():
-            parts += [f"### type = \"{key}\"", (cls.__doc__ or "").strip(),
+            parts += [f"### type = \"{key}\"", _doc(cls),
                       _table([r for r in describe(cls) if r["key"] != "type"])]
     from streamsim.families.registry import FAMILIES
     for family in FAMILIES:
@@ -58,10 +65,10 @@ def scene_docs() -> str:
             if isinstance(table.schema, dict):
                 parts.append(table.doc.strip())
                 for key, cls in table.schema.items():
-                    parts += [f"#### type = \"{key}\"", (cls.__doc__ or "").strip(),
+                    parts += [f"#### type = \"{key}\"", _doc(cls),
                               _table([r for r in describe(cls) if r["key"] != "type"])]
             else:
-                parts += [(table.schema.__doc__ or "").strip(), _table(describe(table.schema))]
+                parts += [_doc(table.schema), _table(describe(table.schema))]
     parts.append("## Testing aid\n`streamsim run SCENE --inject-nan STEP[:INDEX]` overwrites one "
                  "particle's position with NaN after STEP, to check that a run stops with exit "
                  "code 3 at the next check and keeps its last good snapshot.")

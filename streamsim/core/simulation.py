@@ -34,6 +34,22 @@ from streamsim.core.state import DeviceState
 from streamsim.errors import DeviceError, NumericalError, SceneError, StreamsimError
 
 
+def _check_initial(arrays: dict, plan) -> None:
+    """The initial state (a particle file's above all) must be finite and representable in
+    the run's precision: 1e300 in a float32 run would be inf before the first step."""
+    big = float(np.finfo(np.float32 if plan.precision == "float32" else np.float64).max)
+    for name, a in arrays.items():
+        if a.dtype.kind != "f":
+            continue
+        with np.errstate(invalid="ignore"):
+            bad = ~(np.abs(a) <= big)
+        if bad.any():
+            i = np.unravel_index(int(np.argmax(bad)), a.shape)[0]
+            raise SceneError(f"{plan.scene.path}: {plan.size_key}: the initial {name} of "
+                             f"particle {i} ({a.reshape(a.shape[0], -1)[i].tolist()}) is not a "
+                             f"finite {plan.precision} number")
+
+
 class OpenCLBackend:
     def __init__(self, plan: Plan, device: Device, local_size: int | None,
                  lanes: int | None = None, item_blocks: int | None = None):
@@ -109,7 +125,9 @@ class NumpyBackend:
         for p in passes:
             if not p.runs(uniforms.step):
                 continue
-            out = p.reference(self.arrays, self.scratch, uniforms)
+            # a NaN/Inf is the finite check's to report (exit 3), not numpy's warnings
+            with np.errstate(all="ignore"):
+                out = p.reference(self.arrays, self.scratch, uniforms)
             for name, value in out.items():
                 (self.arrays if name in self.arrays else self.scratch)[name] = value
 
@@ -158,6 +176,7 @@ class Simulation:
         # the memory budget, host and device, before any allocation (streamsim/core/memory.py)
         check_budget(self.plan, backend, self.device)
         initial = self.plan.initial_state()
+        _check_initial(initial, self.plan)
         if initial["position"].shape[0] != self.n:
             raise SceneError(f"{scene.path}: the initial state has {initial['position'].shape[0]} "
                              f"particles, the plan {self.n}")
@@ -194,6 +213,8 @@ class Simulation:
         """Advance ``count`` steps: in launches of up to ``steps_per_launch`` steps (a
         caller that stops at an output event, like the runner, never has a launch cross
         it), each bit-identical to that many launches of one step."""
+        if count < 0:
+            raise SceneError(f"step: the count must be >= 0, got {count}")
         while count > 0:
             k = min(count, self.steps_per_launch)
             if k > 1 and self.plan.steps_per_launch == 1:   # a pass would ignore the count

@@ -144,6 +144,14 @@ class RenderJob:
         video = Path(opts.video).absolute() if opts.video else None   # relative: to the cwd
         if video is not None and video.suffix.lower() not in (".mp4", ".gif"):
             raise SceneError(f"--video: must end in .mp4 or .gif, got {video.name}")
+        if video is not None:                 # written at the end: try its folder now
+            import tempfile
+            try:
+                with tempfile.NamedTemporaryFile(dir=video.parent, prefix=".streamsim-"):
+                    pass
+            except OSError as exc:
+                raise SceneError(f"--video {opts.video}: cannot write into {video.parent}: "
+                                 f"{exc.strerror or exc}") from None
         colour_by = family_of(scene).render_colour_by(scene, cfg.colour_by)
         pack = PackRender.for_specs(sim.plan.attributes, colour_by=colour_by)
         opencl = sim.device_state is not None

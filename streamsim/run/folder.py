@@ -6,8 +6,8 @@ run's life: a second run into the same folder is refused while the first one
 lives, and the lock goes with the process however it ends (kill -9 included).
 A new run into a folder that already has contents is refused unless
 ``--force``, which clears it first, and only when the folder is a streamsim
-run folder (it has ``run.json`` or ``scene.toml``): ``--force`` never deletes a
-folder it did not write.
+run folder and holds nothing but what a run writes (``OWNED``): ``--force`` never
+deletes a file streamsim did not write.
 """
 from __future__ import annotations
 
@@ -20,7 +20,40 @@ from pathlib import Path
 from streamsim.errors import SceneError
 
 LOCK = ".lock"
-MARKERS = ("run.json", "scene.toml")
+# What a run writes into its folder: files, and folders with the file pattern inside
+# them. Temporary files of atomic writes are ".<name>.<random><suffix>".
+OWNED = {"run.json", "scene.toml", "final.npz", "diagnostics.csv", "surge_front.csv",
+         "surge_front.png", LOCK}
+OWNED_FOLDERS = {"snapshots": "snap_*.npz", "frames": "frame_*.png"}
+
+
+def _is_temporary(p: Path) -> bool:
+    return p.name.startswith(".") and p.is_file()
+
+
+def foreign(out: Path) -> list[str]:
+    """What in ``out`` a run did not write (relative names), or [] for a run folder."""
+    found = []
+    for p in sorted(out.iterdir()):
+        if p.name in OWNED and p.is_file() or _is_temporary(p):
+            continue
+        pattern = OWNED_FOLDERS.get(p.name)
+        if pattern and p.is_dir() and not p.is_symlink():
+            found += [f"{p.name}/{q.name}" for q in sorted(p.iterdir())
+                      if not (q.is_file() and (q.match(pattern) or _is_temporary(q)))]
+            continue
+        found.append(p.name + ("/" if p.is_dir() else ""))
+    return found
+
+
+def _is_run_json(path: Path) -> bool:
+    import json
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return False
+    return isinstance(meta, dict) and isinstance(meta.get("options"), dict) \
+        and "status" in meta
 
 
 def _create(out: Path) -> None:
@@ -70,14 +103,17 @@ class RunFolder:
         contents = [p for p in self.out.iterdir() if p.name != LOCK]
         if not contents:
             return
-        ours = any((self.out / m).exists() for m in MARKERS)
-        if not force and ours:
+        others = foreign(self.out)
+        marked = (self.out / "scene.toml").is_file() and (
+            not (self.out / "run.json").exists() or _is_run_json(self.out / "run.json"))
+        if others or not marked:
+            listed = ", ".join(others[:4]) + (" ..." if len(others) > 4 else "")
+            raise SceneError(f"--out {self.out}: is not empty and not (only) a streamsim run "
+                             f"folder{f' ({listed} were not written by a run)' if others else ''}"
+                             "; choose another --out (--force clears only what a run wrote)")
+        if not force:
             raise SceneError(f"--out {self.out}: holds an earlier run; --force clears it "
                              "first, --resume continues it")
-        if not ours:
-            raise SceneError(f"--out {self.out}: is not empty and not a streamsim run folder "
-                             "(no run.json or scene.toml); choose another --out (--force "
-                             "clears only run folders)")
         for p in contents:
             if p.is_dir() and not p.is_symlink():
                 shutil.rmtree(p)

@@ -74,6 +74,11 @@ def apply_overrides(scene: Scene, opts: RunOptions) -> Scene:
             raise SceneError(f"{scene.path}: --dt: {family.refuses('time')}")
         if not (opts.dt > 0 and math.isfinite(opts.dt)):
             raise SceneError(f"--dt: must be a finite number > 0, got {opts.dt}")
+        tiny = 1.2e-38 if (opts.precision or scene.precision) == "float32" else 2.3e-308
+        big = 3.4e38 if (opts.precision or scene.precision) == "float32" else 1.7e308
+        if not tiny <= opts.dt <= big:
+            raise SceneError(f"--dt: {opts.dt!r} is not a normal "
+                             f"{opts.precision or scene.precision} number")
         changes["time"] = dataclasses.replace(scene.time, dt=opts.dt)
     if opts.steps is not None and opts.steps < 0:
         raise SceneError(f"--steps: must be >= 0, got {opts.steps}")
@@ -81,8 +86,9 @@ def apply_overrides(scene: Scene, opts: RunOptions) -> Scene:
         t = changes.get("time", scene.time)
         changes["time"] = dataclasses.replace(t, steps=opts.steps)
     if opts.seed is not None:
-        if opts.seed < 0:
-            raise SceneError(f"--seed: must be >= 0, got {opts.seed}")
+        if not 0 <= opts.seed < 2**64:
+            raise SceneError(f"--seed: must be in [0, 2^64 - 1] (the 64-bit Philox key), "
+                             f"got {opts.seed}")
         changes["seed"] = opts.seed
     if opts.precision is not None:
         changes["precision"] = opts.precision
@@ -113,6 +119,20 @@ def scene_hash(scene: Scene, opts: RunOptions) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def state_digest(arrays: dict) -> str:
+    """A digest of a snapshot's state arrays (names, dtypes, shapes, bytes) and its step
+    and time: a snapshot edited by hand or damaged into another valid .npz is caught."""
+    import hashlib
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        if name in ("digest", "scene_hash"):
+            continue
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()[:32]
+
+
 def verified_snapshot(path: Path, sim, expected_hash: str | None) -> dict:
     """The snapshot's arrays, each checked (readable, every attribute of the plan with its
     shape and kind, a step that matches the file name, finite values, the run's scene
@@ -131,6 +151,10 @@ def verified_snapshot(path: Path, sim, expected_hash: str | None) -> dict:
         raise SceneError(f"its step {step} does not match its name")
     if expected_hash is not None and str(data.get("scene_hash", "")) != expected_hash:
         raise SceneError("taken from another scene or options (scene hash differs)")
+    if "digest" in data and str(data["digest"]) != state_digest(data):
+        raise SceneError("its arrays do not match their digest (edited or damaged)")
+    if not sim.plan.adaptive and float(data["time"]) != step * sim.dt:
+        raise SceneError(f"its time {float(data['time'])!r} is not step x dt")
     for spec in sim.plan.attributes:
         a = data.get(spec.name)
         if a is None:
@@ -243,9 +267,12 @@ class Run:
             data, snap = self._newest_intact_snapshot()
             sim.restore(data, int(data["step"]), time=data.get("time"), dt=data.get("dt"))
             self.rows = self._rows_up_to(sim.steps_done)
-            if len(self.rows) > 1 and not self._due_by_cadence(self.rows[-2], self.rows[-1]):
+            if len(self.rows) > 1 and not self.finished() \
+                    and not self._due_by_cadence(self.rows[-2], self.rows[-1]):
                 self.rows.pop()       # written only because the last run ended there
-            self.log(f"resuming from {snap.name} (step {sim.steps_done}, t = {sim.time:.6g})")
+            if not self.quiet:
+                self.log(f"resuming from {snap.name} (step {sim.steps_done}, "
+                         f"t = {sim.time:.6g})")
         else:
             self.snapshots.mkdir(parents=True, exist_ok=True)
             arrays = sim.state()
@@ -258,9 +285,11 @@ class Run:
     def write_snapshot(self, arrays) -> None:
         sim = self.sim
         saved = {k: v for k, v in arrays.items() if k in sim.plan_attribute_names()}
-        extra = {"dt": sim.dt} if sim.plan.adaptive else {}
-        write_npz(self.snapshots / snapshot_name(sim.steps_done), saved, step=sim.steps_done,
-                  time=sim.time, scene_hash=self.hash, **extra)
+        saved.update(step=np.asarray(sim.steps_done), time=np.asarray(sim.time))
+        if sim.plan.adaptive:
+            saved["dt"] = np.asarray(sim.dt)
+        write_npz(self.snapshots / snapshot_name(sim.steps_done), saved,
+                  scene_hash=self.hash, digest=state_digest(saved))
 
     def write_diagnostics(self) -> None:
         write_csv(self.out / "diagnostics.csv", self.sim.plan.diagnostic_columns, self.rows)
@@ -321,6 +350,8 @@ class Run:
                         # recomputed by a resume from it; every row costs O(1), not O(rows)
                         self.write_diagnostics()
                         self.write_snapshot(arrays)
+                        if not end:           # run.json says how far a live run has come
+                            write_json(self.out / "run.json", run_json(self, "running", None))
                 if renderer is not None and sim.steps_done % render_every == 0:
                     renderer.frame(sim)
         finally:
@@ -398,6 +429,30 @@ def read_run_json(out: Path) -> dict:
     return meta
 
 
+def _check_disk(run: Run, out: Path) -> None:
+    """The snapshots a run will write, against the free space of its disk (a run of 10^20
+    steps with a snapshot every 100 would fill any disk): refused before it starts."""
+    import shutil
+    c, sim = run.cadence, run.sim
+    if c.steps is None:
+        return                                  # ends at a simulated time: count unknown
+    snapshot = sum(s.nbytes(sim.n, sim.precision) for s in sim.plan.attributes) + 4096
+    count = (c.steps - sim.steps_done) // c.snapshot_every + 2          # + the end, final.npz
+    need = count * snapshot
+    existing = out
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    try:
+        free = shutil.disk_usage(existing).free
+    except OSError:
+        return
+    if need > free:
+        raise SceneError(f"--out {out}: the run writes about {count} snapshots of "
+                         f"{snapshot / 2**20:.3g} MiB ({need / 2**30:.3g} GiB), more than the "
+                         f"{free / 2**30:.3g} GiB free there; raise output.every, run fewer "
+                         "--steps or choose another --out")
+
+
 def _check_inject(scene: Scene, opts: RunOptions, run: Run) -> None:
     if opts.inject_nan is None:
         return
@@ -437,9 +492,9 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
             scene = scene.replace(path=meta["scene_file"])
             expected = meta.get("scene_hash")
             if expected is not None and scene_hash(scene, opts) != expected:
-                raise SceneError(f"{out}/scene.toml: changed since the run started (its hash "
-                                 f"is not run.json's); --resume continues only the run as it "
-                                 "was started")
+                raise SceneError(f"{out}: scene.toml or run.json's options changed since the "
+                                 "run started (their hash is not the one the run recorded); "
+                                 "--resume continues only the run as it was started")
         else:
             src = Path(scene_path)
             scene = apply_overrides(load_scene(src), opts)
@@ -462,6 +517,7 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
         run = Run(scene, out, opts, quiet=quiet, log=log, hash=scene_hash(scene, opts))
         run.build()                   # device checks, memory budget, compile: nothing written
         _check_inject(scene, opts, run)
+        _check_disk(run, out)
         if not resume:
             folder = RunFolder.claim(out, resume=False, force=opts.force)
         renderer = None
@@ -470,7 +526,12 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
             renderer = RenderJob.for_run(run)
         if not resume:
             atomic_write_text(out / "scene.toml", src.read_text(encoding="utf-8"))
+            write_json(out / "run.json", run_json(run, "running", None))
         run.start(resume)
+        if resume and run.finished():
+            log(f"{out}: nothing to do: the run is already at step {run.sim.steps_done} "
+                f"(t = {run.sim.time:.6g}); its files are left as they are")
+            return read_json(out / "run.json")
         first_step = run.sim.steps_done
         write_json(out / "run.json", run_json(run, "running", None))
         try:
@@ -481,7 +542,7 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
             raise
         except KeyboardInterrupt as exc:
             run.write_diagnostics()
-            why = str(exc) or "SIGINT"
+            why = str(exc) or "SIGINT"      # a bare KeyboardInterrupt is Ctrl-C
             write_json(out / "run.json", run_json(run, f"interrupted: {why}", None))
             raise
         except Exception as exc:

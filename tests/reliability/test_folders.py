@@ -70,8 +70,20 @@ def test_force_never_clears_a_folder_it_did_not_write(tmp_path, capsys):
     precious.mkdir()
     (precious / "thesis.tex").write_text("years of work")
     code, err = cli(capsys, "run", scene, "--out", precious, "--force", "--quiet")
-    assert code == 2 and "not a streamsim run folder" in one_line_error(err)
+    assert code == 2 and "thesis.tex were not written by a run" in one_line_error(err)
     assert (precious / "thesis.tex").read_text() == "years of work"
+    # a scene.toml does not make a folder a run folder; nor does a run folder with the
+    # user's own files added to it
+    (precious / "scene.toml").write_text("x")
+    code, err = cli(capsys, "run", scene, "--out", precious, "--force", "--quiet")
+    assert code == 2 and (precious / "thesis.tex").exists()
+    run = tmp_path / "run"
+    assert cli(capsys, "run", scene, "--out", run, "--steps", 5, "--quiet")[0] == 0
+    (run / "analysis").mkdir()
+    (run / "analysis" / "notes.txt").write_text("mine")
+    code, err = cli(capsys, "run", scene, "--out", run, "--force", "--quiet")
+    assert code == 2 and "analysis/" in one_line_error(err)
+    assert (run / "analysis" / "notes.txt").read_text() == "mine"
 
 
 def test_a_failed_run_says_so_and_keeps_its_last_good_snapshot(tmp_path, capsys):
@@ -108,7 +120,7 @@ every = 1000
                              str(tmp_path / "o"), "--quiet"], stderr=subprocess.PIPE,
                             text=True, env=env)
     deadline = time.monotonic() + 120
-    while not (tmp_path / "o" / "run.json").exists():
+    while not (tmp_path / "o" / "snapshots" / "snap_00000000.npz").exists():
         assert proc.poll() is None, proc.stderr.read()
         assert time.monotonic() < deadline
         time.sleep(0.05)

@@ -162,7 +162,7 @@ class NBodyFamily(Family):
             raise SceneError(f"particles.count: an N-body {g.type} needs >= 2 bodies, "
                              f"got {p.count}")
         if g is None and p.layout != "file" and p.count == 0:
-            raise SceneError("particles.count: must be >= 1")
+            raise SceneError("particles.count: must be >= 1, got 0")
 
     def plan(self, scene, precision: str) -> Plan:
         integrator = get_integrator(scene.integrator)

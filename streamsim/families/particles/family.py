@@ -80,7 +80,7 @@ class Particles(Family):
     def validate(self, scene) -> None:
         p = scene.particles
         if p.layout != "file" and p.count == 0:
-            raise SceneError("particles.count: must be >= 1")
+            raise SceneError("particles.count: must be >= 1, got 0")
 
     def plan(self, scene, precision: str) -> Plan:
         integrator = get_integrator(scene.integrator)
