@@ -90,7 +90,7 @@ def cmd_run(args) -> int:
         out = Path(args.out) if args.out else _default_out(scene_path)
     info = run_scene(None if args.resume else scene_path, out, opts, resume=bool(args.resume),
                      quiet=args.quiet, log=_log)
-    if not args.quiet:
+    if not args.quiet and not info.get("nothing_to_do"):
         rate = info.get("steps_per_s")
         _log(f"done: {info['steps_done']} steps of {info['particles']} particles in "
              f"{info['wall_s']:.2f} s ({rate:.1f} steps/s) -> {out}" if rate else f"done -> {out}")

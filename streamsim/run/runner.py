@@ -531,7 +531,7 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
         if resume and run.finished():
             log(f"{out}: nothing to do: the run is already at step {run.sim.steps_done} "
                 f"(t = {run.sim.time:.6g}); its files are left as they are")
-            return read_json(out / "run.json")
+            return dict(read_json(out / "run.json"), nothing_to_do=True)
         first_step = run.sim.steps_done
         write_json(out / "run.json", run_json(run, "running", None))
         try:
