@@ -89,6 +89,8 @@ def test_package_data_and_package_list_match_the_tree():
     data_only = {"streamsim.render.shaders", "streamsim.kernels", "streamsim.scenes"}
     data_only |= {f"streamsim.kernels.{p.name}" for p in KERNEL_DIR.iterdir()
                   if p.is_dir() and not p.name.startswith(("_", "."))}
+    data_only |= {f"streamsim.scenes.{p.name}" for p in SCENE_DIR.iterdir()
+                  if p.is_dir() and not p.name.startswith(("_", "."))}
     assert listed == found | data_only
     assert meta["package-dir"] == {"streamsim.kernels": "kernels", "streamsim.scenes": "scenes"}
     data = meta["package-data"]
