@@ -1,4 +1,4 @@
-"""Benchmark: the N-body gather (kernels/nbody_accelerate.cl) against blocked numpy.
+"""Benchmark: the N-body gather (kernels/nbody/nbody_accelerate.cl) against blocked numpy.
 
     python bench/nbody.py [--sizes 4096 16384 65536] [--repeats 5] [--out DIR]
 

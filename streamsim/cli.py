@@ -62,7 +62,9 @@ def cmd_run(args) -> int:
     from streamsim.run.runner import RESULT_OPTIONS, RunOptions, run_scene
     opts = RunOptions(steps=args.steps, dt=args.dt, backend=args.backend or "opencl",
                       precision=args.precision, device=args.device, seed=args.seed,
-                      render=args.render, video=args.video, width=args.width,
+                      render=args.render,
+                      video=str(Path(args.video).absolute()) if args.video else None,
+                      width=args.width,
                       height=args.height, inject_nan=args.inject_nan,
                       allow_unstable=args.allow_unstable, force=args.force)
     if args.out == "":
@@ -273,52 +275,82 @@ def _on_sigterm(signum, frame):
 # a signal's handler waits for Python; a long kernel launch may not (the environment
 # variable is a test aid)
 GRACE_S = float(os.environ.get("STREAMSIM_SIGNAL_GRACE_S", "5"))
-_WAKEUP: list = []
 
 
-def _watch_signals() -> None:
-    """Python runs a signal handler only between bytecodes, so a run inside one long
+class _SignalScope:
+    """SIGTERM as an exception, and a watcher for runs stuck in a kernel launch, for the
+    duration of one ``main()`` only: an in-process caller (tests, notebooks) gets its own
+    handlers back afterwards, and the watcher never acts outside a run.
+
+    Python runs a signal handler only between bytecodes, so a run inside one long
     kernel launch (a large N-body gather) would not stop for SIGINT/SIGTERM until the
     launch ends. The C-level handler also writes the signal number to a wakeup socket;
-    this thread sees it at once and, if the run has not stopped within GRACE_S (with
-    run.json saying "interrupted"), ends the process: the last snapshot stays good, as
-    after a kill -9, and --resume continues from it."""
-    import socket
-    import threading
-    import time
-    reader, writer = socket.socketpair()
-    writer.setblocking(False)
-    try:
-        signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
-    except ValueError:                       # not the main thread
-        return
-    # Both ends must live as long as the process: the C handler writes to the fd number,
-    # and a closed socket's number is reused (a signal byte once landed in pyopencl's
-    # SQLite cache that way).
-    _WAKEUP.extend((reader, writer))
+    the watcher thread sees it at once and, if the run has not stopped within GRACE_S
+    (with run.json saying "interrupted"), ends the process: the last snapshot stays
+    good, as after a kill -9, and --resume continues from it."""
 
-    def watch():
+    def __init__(self, watch: bool):
+        import threading
+        self.watch, self.active = watch, threading.Event()
+        self.previous_handler = self.previous_fd = None
+        self.sockets = ()
+
+    def __enter__(self):
+        try:
+            self.previous_handler = signal.signal(signal.SIGTERM, _on_sigterm)
+        except ValueError:                   # not the main thread (e.g. inside a worker)
+            return self
+        if self.watch:
+            import socket
+            import threading
+            reader, writer = socket.socketpair()
+            writer.setblocking(False)
+            # both ends live until __exit__: the C handler writes to the fd *number*, and
+            # a closed socket's number is reused (a signal byte once landed in pyopencl's
+            # SQLite cache that way)
+            self.sockets = (reader, writer)
+            self.previous_fd = signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+            self.active.set()
+            threading.Thread(target=self._watch, args=(reader,), name="streamsim-signals",
+                             daemon=True).start()
+        return self
+
+    def _watch(self, reader):
+        import time
         while True:
-            data = reader.recv(1)
-            if data and data[0] in (signal.SIGINT, signal.SIGTERM):
+            try:
+                data = reader.recv(1)
+            except OSError:
+                return                       # closed by __exit__
+            if not data:
+                return
+            if data[0] in (signal.SIGINT, signal.SIGTERM):
                 time.sleep(GRACE_S)
+                if not self.active.is_set():
+                    return                   # the run stopped by itself meanwhile
                 _log(f"streamsim: stopped by {signal.Signals(data[0]).name} inside a kernel "
                      "launch; --resume continues from the last snapshot")
                 os._exit(143 if data[0] == signal.SIGTERM else 130)
 
-    threading.Thread(target=watch, name="streamsim-signals", daemon=True).start()
+    def __exit__(self, *exc):
+        self.active.clear()
+        if self.sockets:
+            signal.set_wakeup_fd(self.previous_fd if self.previous_fd is not None else -1)
+            for s in self.sockets:
+                s.close()
+        if self.previous_handler is not None:
+            signal.signal(signal.SIGTERM, self.previous_handler)
+        return False
 
 
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
-            signal.signal(signal.SIGTERM, _on_sigterm)
-            if args.command == "run":
-                _watch_signals()
-    except ValueError:                       # not the main thread (e.g. inside a worker)
-        pass
+    with _SignalScope(watch=args.command == "run"):
+        return _dispatch(args)
+
+
+def _dispatch(args) -> int:
     try:
         return args.func(args)
     except StreamsimError as exc:

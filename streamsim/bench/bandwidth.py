@@ -3,7 +3,7 @@
 A per-particle pass moves each attribute once in and once out and does a few
 flops per byte, so its speed limit is memory bandwidth. ``streamsim bench
 throughput`` reports each pipeline's effective GB/s as a fraction of the
-triad a[i] = b[i] + s c[i] (``kernels/triad.cl``) measured on the same device
+triad a[i] = b[i] + s c[i] (``kernels/bench/triad.cl``) measured on the same device
 in the same run (McCalpin, STREAM: Sustainable Memory Bandwidth in High
 Performance Computers, https://www.cs.virginia.edu/stream/).
 

@@ -38,7 +38,7 @@ What runs, at each N (default 2^16, 2^18, 2^20, 2^22), in one process:
   with 3 arrays of (plan bytes per particle-step x N / 3) bytes, so that one
   triad moves as many bytes as one engine step and sees the same cache regime.
 * **skip check**: a gravity-only scene through the engine against
-  ``kernels/bench_gravity.cl``, the minimal hand-written kernel (one pass,
+  ``kernels/bench/bench_gravity.cl``, the minimal hand-written kernel (one pass,
   v += dt g; x += dt v on packed (N, 3) arrays). Same start, same step count:
   the final states must be bit-identical (reported), and the speed ratio is
   engine / hand-written. Both run one step per launch (the engine at
@@ -177,12 +177,12 @@ class EngineCase:
 
 
 class HandGravity:
-    """kernels/bench_gravity.cl on its own ping-pong buffers."""
+    """kernels/bench/bench_gravity.cl on its own ping-pong buffers."""
 
     def __init__(self, device, position: np.ndarray, velocity: np.ndarray):
         self.device, self.queue = device, device.queue
         self.n = len(position)
-        # the engine's lanes and work-group policy (kernels/lanes.h, build.py)
+        # the engine's lanes and work-group policy (kernels/core/lanes.h, build.py)
         self.lanes = default_lanes(device.cl_device, PRECISION)
         if self.n % self.lanes:
             raise StreamsimError(f"the skip check's hand kernel needs N a multiple of {self.lanes}")
@@ -413,7 +413,7 @@ def report(result: dict) -> str:
              f"Kernel build of the fountain plan ({', '.join(b['passes'])}): cold "
              f"{b['cold_s_median']:.3f} s, warm {b['warm_s_median']:.3f} s (medians of "
              f"{len(b['cold_s'])}, fresh processes).",
-             "Skip check: gravity-only scene through the engine / `kernels/bench_gravity.cl`; "
+             "Skip check: gravity-only scene through the engine / `kernels/bench/bench_gravity.cl`; "
              + ("final states bit-identical at every size." if all(
                  r["skip"]["bit_identical"] for r in result["sizes"])
                 else "(!) final states differ.")]

@@ -39,7 +39,7 @@ LANE_WIDTHS = (1, 4, 8, 16)
 
 
 def default_lanes(cl_device: cl.Device, precision: str) -> int:
-    """Particles per work-item of the per-particle passes (kernels/lanes.h): one vector
+    """Particles per work-item of the per-particle passes (kernels/core/lanes.h): one vector
     register of AVX-512 (16 floats, 8 doubles) on a CPU device, where explicit vectors
     are how the kernel gets SIMD code; 1 on GPUs, whose SIMD is across work-items."""
     if cl_device.type & cl.device_type.CPU:
@@ -72,7 +72,7 @@ def default_local_size(cl_device: cl.Device, work_items: int) -> int | None:
 
 
 def lane_defines(lanes: int) -> dict[str, object]:
-    """LANES and the shuffle masks of kernels/lanes.h for a packed (N, 3) array.
+    """LANES and the shuffle masks of kernels/core/lanes.h for a packed (N, 3) array.
 
     A block of L particles is 3 L consecutive elements, loaded as vectors a, m, c.
     Component k of particle j is element 3 j + k; LANE_DEINT_*_AB gathers those

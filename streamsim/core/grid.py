@@ -22,7 +22,7 @@ one scatter, and its chunked counting is exact integer work, so determinism
 comes for free. Measured cost: docs/SPH.md.
 
 Particles outside the grid box are clamped into the edge cells (see
-kernels/grid.h for why the search stays exact); ``outside(positions)`` counts
+kernels/grid/grid.h for why the search stays exact); ``outside(positions)`` counts
 them for diagnostics. Gather passes add ``defines()`` to their build defines and
 ``arguments()`` to their kernel arguments (matching ``GRID_ARGS`` in grid.h).
 """

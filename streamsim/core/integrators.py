@@ -52,7 +52,7 @@ class Integrator:
         return sum(1 for d in self.drifts if d != 0.0)
 
     def defines(self) -> dict:
-        """-D defines selecting this integrator in kernels/integrate.h."""
+        """-D defines selecting this integrator in kernels/particles/integrate.h."""
         if self.family == "splitting":
             return {"INTEGRATOR_SPLITTING": None, "N_STAGES": self.stages,
                     "KICK_COEFS": self.kicks, "DRIFT_COEFS": self.drifts}

@@ -1,4 +1,4 @@
-"""Philox4x32-10 in numpy: the same counter-based generator as kernels/rng.h.
+"""Philox4x32-10 in numpy: the same counter-based generator as kernels/core/rng.h.
 
 Salmon et al. (2011), "Parallel random numbers: as easy as 1, 2, 3".
 Vectorised over counters; uint64 products give the 32x32 -> 64 bit multiply.
@@ -28,7 +28,7 @@ def philox4x32_10(counter: np.ndarray, key: tuple[int, int]) -> np.ndarray:
 
 
 def uniform24(r: np.ndarray, dtype) -> np.ndarray:
-    """Top 24 bits as a uniform in [0, 1), exactly as kernels/rng.h."""
+    """Top 24 bits as a uniform in [0, 1), exactly as kernels/core/rng.h."""
     return (r >> np.uint32(8)).astype(dtype) * dtype(5.9604644775390625e-08)
 
 
@@ -40,7 +40,7 @@ SINCOS_TERMS = 11
 
 
 def sincos_turns(u: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray]:
-    """cos(2 pi u), sin(2 pi u) by the arithmetic of kernels/rng.h's sincos_turns."""
+    """cos(2 pi u), sin(2 pi u) by the arithmetic of kernels/core/rng.h's sincos_turns."""
     r = dtype
     q = u * r(4.0)
     k = np.floor(q)

@@ -242,7 +242,6 @@ class Simulation:
         while self.time < t - 1e-12:
             self.step()
 
-    run = step
 
     def finish(self) -> None:
         self.backend.finish()

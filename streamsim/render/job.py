@@ -175,16 +175,22 @@ class RenderJob:
         renderer.up = tuple(up)               # for the automatic framing too
 
         folder = Path(run.out) / FRAMES_DIR
-        folder.mkdir(parents=True, exist_ok=True)
-        if sim.steps_done == 0:               # a fresh run: no frame of an older one survives
-            for old in folder.glob("frame_*.png"):
-                old.unlink()
         job = cls(renderer, pack, folder, cfg.every, video, cfg.fps, opencl,
                   None if run.quiet else run.log)
-        if job.log:
-            job.log(f"rendering every {cfg.every} steps at {width}x{height} "
-                    f"({job.gl_renderer}) -> {folder}")
+        job.size = (width, height)
         return job
+
+    def attach(self, fresh: bool) -> None:
+        """Make the frames folder, once the run folder is claimed (everything that can
+        refuse the options has run before: nothing of an earlier run is cleared for a
+        run that then refuses to start)."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        if fresh:                             # a fresh run: no frame of an older one survives
+            for old in self.folder.glob("frame_*.png"):
+                old.unlink()
+        if self.log:
+            self.log(f"rendering every {self.every} steps at {self.size[0]}x{self.size[1]} "
+                     f"({self.gl_renderer}) -> {self.folder}")
 
     # --- one frame -------------------------------------------------------------------
     def _pack_opencl(self, sim):

@@ -3,7 +3,7 @@
 After a step (on a frame to be drawn) the engine enqueues this pass; it writes
 the scratch buffer ``render_rgba``, one float32 (x, y, z, c) per particle (and
 ``render_normal`` (nx, ny, nz, 0) when the state has a ``normal`` attribute),
-see ``kernels/pack_render.cl``. ``download(queue, state)`` copies them into
+see ``kernels/render/pack_render.cl``. ``download(queue, state)`` copies them into
 reused host arrays, which ``FrameRenderer.render`` uploads as textures.
 
 ``colour_by``: ``"speed"`` (|velocity|), ``"age"`` (age / lifetime, needs

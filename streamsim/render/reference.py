@@ -1,4 +1,4 @@
-"""numpy reference of ``kernels/pack_render.cl``: the float4 (x, y, z, c) per particle.
+"""numpy reference of ``kernels/render/pack_render.cl``: the float4 (x, y, z, c) per particle.
 
 c is the colour value (speed |v|, age / lifetime, or an attribute); a dead
 particle (with lifetimes: alive iff births > 0 and 0 <= age < lifetime) gets

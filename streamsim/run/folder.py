@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import fnmatch
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -27,8 +29,16 @@ OWNED = {"run.json", "scene.toml", "final.npz", "diagnostics.csv", "surge_front.
 OWNED_FOLDERS = {"snapshots": "snap_*.npz", "frames": "frame_*.png"}
 
 
-def _is_temporary(p: Path) -> bool:
-    return p.name.startswith(".") and p.is_file()
+# an atomic write's temporary (outputs.atomic_path: mkstemp's 8 random characters)
+_TEMPORARY = re.compile(r"^\.(?P<stem>[^.]+)\.[A-Za-z0-9_]{8}(?P<suffix>\.[A-Za-z0-9]+)$")
+
+
+def _is_temporary(p: Path, pattern: str | None = None) -> bool:
+    m = _TEMPORARY.match(p.name)
+    if not (m and p.is_file()):
+        return False
+    name = m["stem"] + m["suffix"]
+    return name in OWNED if pattern is None else fnmatch.fnmatch(name, pattern)
 
 
 def foreign(out: Path) -> list[str]:
@@ -40,7 +50,7 @@ def foreign(out: Path) -> list[str]:
         pattern = OWNED_FOLDERS.get(p.name)
         if pattern and p.is_dir() and not p.is_symlink():
             found += [f"{p.name}/{q.name}" for q in sorted(p.iterdir())
-                      if not (q.is_file() and (q.match(pattern) or _is_temporary(q)))]
+                      if not (q.is_file() and (q.match(pattern) or _is_temporary(q, pattern)))]
             continue
         found.append(p.name + ("/" if p.is_dir() else ""))
     return found
@@ -104,8 +114,9 @@ class RunFolder:
         if not contents:
             return
         others = foreign(self.out)
-        marked = (self.out / "scene.toml").is_file() and (
-            not (self.out / "run.json").exists() or _is_run_json(self.out / "run.json"))
+        # run.json is written before scene.toml, so a run folder always has one: a lone
+        # scene.toml may be the user's own scene file
+        marked = _is_run_json(self.out / "run.json")
         if others or not marked:
             listed = ", ".join(others[:4]) + (" ..." if len(others) > 4 else "")
             raise SceneError(f"--out {self.out}: is not empty and not (only) a streamsim run "

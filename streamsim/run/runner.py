@@ -27,7 +27,7 @@ import numpy as np
 from streamsim import __version__
 from streamsim.core.scene import Scene, check_representable, load_scene
 from streamsim.core.simulation import Simulation
-from streamsim.errors import NumericalError, SceneError
+from streamsim.errors import NumericalError, SceneError, StreamsimError
 from streamsim.families.registry import family_of
 from streamsim.run.outputs import (
     atomic_write_text,
@@ -66,6 +66,12 @@ RESULT_OPTIONS = ("dt", "backend", "precision", "device", "seed", "inject_nan",
                   "allow_unstable")
 
 
+def run_precision(scene: Scene, opts: RunOptions) -> str:
+    """The precision the run computes in: --precision, else float64 on the numpy backend
+    (its reference), else the scene's (the rule of Simulation)."""
+    return opts.precision or ("float64" if opts.backend == "numpy" else scene.precision)
+
+
 def apply_overrides(scene: Scene, opts: RunOptions) -> Scene:
     changes = {}
     family = family_of(scene)
@@ -74,11 +80,10 @@ def apply_overrides(scene: Scene, opts: RunOptions) -> Scene:
             raise SceneError(f"{scene.path}: --dt: {family.refuses('time')}")
         if not (opts.dt > 0 and math.isfinite(opts.dt)):
             raise SceneError(f"--dt: must be a finite number > 0, got {opts.dt}")
-        tiny = 1.2e-38 if (opts.precision or scene.precision) == "float32" else 2.3e-308
-        big = 3.4e38 if (opts.precision or scene.precision) == "float32" else 1.7e308
-        if not tiny <= opts.dt <= big:
-            raise SceneError(f"--dt: {opts.dt!r} is not a normal "
-                             f"{opts.precision or scene.precision} number")
+        precision = run_precision(scene, opts)
+        info = np.finfo(np.float32 if precision == "float32" else np.float64)
+        if not float(info.smallest_normal) <= opts.dt <= float(info.max):
+            raise SceneError(f"--dt: {opts.dt!r} is not a normal {precision} number")
         changes["time"] = dataclasses.replace(scene.time, dt=opts.dt)
     if opts.steps is not None and opts.steps < 0:
         raise SceneError(f"--steps: must be >= 0, got {opts.steps}")
@@ -97,11 +102,6 @@ def apply_overrides(scene: Scene, opts: RunOptions) -> Scene:
 
 def snapshot_name(step: int) -> str:
     return f"snap_{step:08d}.npz"
-
-
-def last_snapshot(out: Path) -> Path | None:
-    snaps = sorted((out / SNAPSHOT_DIR).glob("snap_*.npz"))
-    return snaps[-1] if snaps else None
 
 
 def scene_hash(scene: Scene, opts: RunOptions) -> str:
@@ -151,7 +151,7 @@ def verified_snapshot(path: Path, sim, expected_hash: str | None) -> dict:
         raise SceneError(f"its step {step} does not match its name")
     if expected_hash is not None and str(data.get("scene_hash", "")) != expected_hash:
         raise SceneError("taken from another scene or options (scene hash differs)")
-    if "digest" in data and str(data["digest"]) != state_digest(data):
+    if expected_hash is not None and str(data.get("digest", "")) != state_digest(data):
         raise SceneError("its arrays do not match their digest (edited or damaged)")
     if not sim.plan.adaptive and float(data["time"]) != step * sim.dt:
         raise SceneError(f"its time {float(data['time'])!r} is not step x dt")
@@ -233,7 +233,8 @@ class Run:
         return index[1] > index[0]
 
     def _newest_intact_snapshot(self) -> tuple[dict, Path]:
-        snaps = sorted((self.out / SNAPSHOT_DIR).glob("snap_*.npz"), reverse=True)
+        snaps = sorted((self.out / SNAPSHOT_DIR).glob("snap_*.npz"), reverse=True,
+                       key=lambda p: int(p.stem[5:]) if p.stem[5:].isdigit() else -1)
         if not snaps:
             raise SceneError(f"{self.out}: nothing to resume (no snapshot in {SNAPSHOT_DIR}/)")
         for snap in snaps:
@@ -250,6 +251,9 @@ class Run:
             return []
         try:
             rows = read_csv(path)
+            if rows and (list(rows[0]) != self.sim.plan.diagnostic_columns
+                         or any(None in r or None in r.values() for r in rows)):
+                raise ValueError("its columns are not the run's")
             kept = [r for r in rows if int(r["step"]) <= step]
             if kept and int(kept[0]["step"]) != 0:
                 raise ValueError("its first row is not step 0")
@@ -292,6 +296,8 @@ class Run:
                   scene_hash=self.hash, digest=state_digest(saved))
 
     def write_diagnostics(self) -> None:
+        if not self.rows:                   # interrupted before any row: keep the file as is
+            return
         write_csv(self.out / "diagnostics.csv", self.sim.plan.diagnostic_columns, self.rows)
 
     def _next_stop(self, render_every: int) -> int:
@@ -373,7 +379,8 @@ class Run:
 
 def run_json(run: Run, status: str, timings: dict | None, renderer=None) -> dict:
     sim = run.sim
-    info = {"status": status, "scene_file": run.scene.path, "family": run.scene.family,
+    info = {"status": status, "scene_file": str(Path(run.scene.path).absolute()),
+            "family": run.scene.family,
             "scene_hash": run.hash, "scene": run.scene.to_dict(),
             "options": dataclasses.asdict(run.opts),
             "backend": sim.backend_name, "precision": sim.precision, "particles": sim.n,
@@ -478,6 +485,8 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
     "failed: ..." or "interrupted: ..."."""
     from streamsim.run.folder import RunFolder
     out = Path(out)
+    if resume and not ((out / "run.json").is_file() and (out / "scene.toml").is_file()):
+        raise SceneError(f"{out}: not a streamsim run folder (no run.json / scene.toml)")
     folder = RunFolder.claim(out, resume=True) if resume else None
     try:
         if resume:
@@ -498,8 +507,12 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
         else:
             src = Path(scene_path)
             scene = apply_overrides(load_scene(src), opts)
+            scene_text = src.read_text(encoding="utf-8")
+            if src.absolute().is_relative_to(out.absolute()):
+                raise SceneError(f"--out {out}: holds the scene file {src} itself; a run "
+                                 "folder is the run's alone (choose another --out)")
         family = family_of(scene)
-        check_representable(scene, scene.precision)   # before any check computes with them
+        check_representable(scene, run_precision(scene, opts))  # before checks compute with them
         # The pre-run dt check (the family's check_dt): an unstable step is refused (exit 2)
         # with the dt to use, before anything is built or written; --allow-unstable warns.
         try:
@@ -517,24 +530,29 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
         run = Run(scene, out, opts, quiet=quiet, log=log, hash=scene_hash(scene, opts))
         run.build()                   # device checks, memory budget, compile: nothing written
         _check_inject(scene, opts, run)
-        _check_disk(run, out)
         if not resume:
-            folder = RunFolder.claim(out, resume=False, force=opts.force)
+            _check_disk(run, out)
         renderer = None
-        if opts.render or opts.video:  # before anything is written: a missing EGL leaves no debris
+        if opts.render or opts.video:  # before the folder: a refused option clears nothing
             from streamsim.render.job import RenderJob
             renderer = RenderJob.for_run(run)
         if not resume:
-            atomic_write_text(out / "scene.toml", src.read_text(encoding="utf-8"))
+            folder = RunFolder.claim(out, resume=False, force=opts.force)
+            # run.json first: it is what marks a folder as a run's (run/folder.py)
             write_json(out / "run.json", run_json(run, "running", None))
-        run.start(resume)
-        if resume and run.finished():
-            log(f"{out}: nothing to do: the run is already at step {run.sim.steps_done} "
-                f"(t = {run.sim.time:.6g}); its files are left as they are")
-            return dict(read_json(out / "run.json"), nothing_to_do=True)
-        first_step = run.sim.steps_done
-        write_json(out / "run.json", run_json(run, "running", None))
+            atomic_write_text(out / "scene.toml", scene_text)
+        if renderer is not None:
+            renderer.attach(fresh=not resume)
         try:
+            run.start(resume)
+            if resume:
+                _check_disk(run, out)
+            if resume and run.finished():
+                log(f"{out}: nothing to do: the run is already at step {run.sim.steps_done} "
+                    f"(t = {run.sim.time:.6g}); its files are left as they are")
+                return dict(read_json(out / "run.json"), nothing_to_do=True)
+            first_step = run.sim.steps_done
+            write_json(out / "run.json", run_json(run, "running", None))
             timings = run.execute(renderer)
         except NumericalError as exc:
             run.write_diagnostics()          # the rows up to the failure (each checked finite)
@@ -544,6 +562,8 @@ def run_scene(scene_path, out, opts: RunOptions, resume: bool = False, quiet: bo
             run.write_diagnostics()
             why = str(exc) or "SIGINT"      # a bare KeyboardInterrupt is Ctrl-C
             write_json(out / "run.json", run_json(run, f"interrupted: {why}", None))
+            raise
+        except StreamsimError:              # refused (a damaged resume): the run's files stay
             raise
         except Exception as exc:
             write_json(out / "run.json", run_json(run, f"failed: {type(exc).__name__}: {exc}",

@@ -45,7 +45,7 @@ import time
 import uuid
 from pathlib import Path
 
-from streamsim.errors import SceneError, StreamsimError
+from streamsim.errors import DeviceError, SceneError, StreamsimError
 from streamsim.run.outputs import atomic_write_text, read_json, write_json
 
 POINTS = "points"
@@ -120,7 +120,13 @@ def run_point(task: dict) -> dict:
                       quiet=True, log=messages.append)
             status, code, message = "finished", 0, ""
         except StreamsimError as exc:
-            status, code, message = "failed", exc.exit_code, str(exc)
+            # the machine, not the point (a device or memory refusal, a held lock, a full
+            # disk): "error", which a rerun tries again; the rest fail for good
+            environmental = isinstance(exc, DeviceError) or any(
+                s in str(exc) for s in ("another streamsim run", "GiB of host memory",
+                                        "GiB free there"))
+            status = "error" if environmental else "failed"
+            code, message = exc.exit_code, str(exc)
         record = {"id": task["id"], "status": status, "exit_code": code, "message": message,
                   "wall_s": time.perf_counter() - t0, "started": started,
                   "values": task["values"], "seed": task["seed"],

@@ -230,6 +230,10 @@ def _read_toml(path: Path, what: str) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: TOML syntax error: {exc}") from None
+    except ValueError as exc:            # e.g. an integer literal of more than 4300 digits
+        raise SceneError(f"{path}: unreadable TOML value: {str(exc).splitlines()[0]}") from None
+    except RecursionError:
+        raise SceneError(f"{path}: TOML nested too deeply to read") from None
 
 
 def base_scene_path(scene: str, sweep_path: Path) -> Path:

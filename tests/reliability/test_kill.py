@@ -79,9 +79,14 @@ def test_kill_9_then_resume_is_bitwise_the_uninterrupted_run(tmp_path, text):
     assert landed >= 1            # at least one kill interrupted a run
 
 
+# runs ten times as long, so that a dozen kills land before one finishes
+LONG_PARTICLES = PARTICLES.replace("steps = 2000", "steps = 20000")
+LONG_SPH = SPH.replace("t_end = 0.06 ", "t_end = 0.3 ")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", range(4))
-@pytest.mark.parametrize("text", [PARTICLES, SPH], ids=["particles", "sph"])
+@pytest.mark.parametrize("text", [LONG_PARTICLES, LONG_SPH], ids=["particles", "sph"])
 def test_kill_9_campaign(tmp_path, text, seed):
     landed, _ = run_campaign(tmp_path, text, kills=12, seed=seed)
-    assert landed >= 3
+    assert landed >= 6

@@ -1,6 +1,6 @@
 """The per-particle passes: emit, integrate, collide, and their fusion, advance.
 
-They share one argument convention (kernels/particle_io.h): n, [steps], dt, P,
+They share one argument convention (kernels/core/particle_io.h): n, [steps], dt, P,
 [seed], then the src buffer of each attribute read, then the dst buffer of each
 attribute written, attributes in the order of ``ORDER``. ``steps`` (a uint) is
 an argument of the multi-step pass only (``advance``: that many steps per
@@ -39,7 +39,7 @@ class LocalPass(Pass):
     seed: int = 0
     uses_seed: bool = False
     integrator: object = None
-    lanes: int | None = None        # particles per work-item (kernels/lanes.h); None: the device's
+    lanes: int | None = None        # particles per work-item (kernels/core/lanes.h); None: the device's
     # blocks of ``lanes`` particles per work-item, stepped side by side (a multi-step pass
     # only: advance.cl's ITEM_BLOCKS); None: the device's (build.default_item_blocks)
     item_blocks: int | None = None

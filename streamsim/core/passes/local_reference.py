@@ -1,4 +1,4 @@
-"""numpy twins of kernels/emit.h, forces.h, integrate.h and collide.h.
+"""numpy twins of kernels/particles/emit.h, forces.h, integrate.h and collide.h.
 
 Same parameters (the P array of params.py), same operation order, vectorised
 over particles; run in float64 it is the reference the OpenCL passes are

@@ -5,7 +5,7 @@ t = time + dt, from the read-only constant ``rest`` (packed (n,3) REAL, the
 particle's rest position: on the square [-1, 1]^2 for ``morph``, on the sheet
 for ``wave``) and writes ``position`` and ``normal`` (both (n,3), ping-pong)
 at dst. The renderer lights the particles by ``normal``. The math is in the
-banners of ``kernels/morph.cl`` and ``kernels/wave.cl``; the numpy references
+banners of ``kernels/kinematic/morph.cl`` and ``kernels/kinematic/wave.cl``; the numpy references
 are ``streamsim.families.kinematic.reference.morph`` / ``.wave``.
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """numpy references of the kinematic seed-scene passes ``morph`` and ``wave``.
 
-Same formulas and operation order as ``kernels/morph.cl`` and ``kernels/wave.cl``
+Same formulas and operation order as ``kernels/kinematic/morph.cl`` and ``kernels/kinematic/wave.cl``
 (see their banners for the math); float64 unless the inputs are float32.
 Both read a rest position per particle and a time, and return
 ``(position, normal)``, each (n, 3).

@@ -1,7 +1,7 @@
 """N-body self-gravity on the device: the all-pairs gather and its diagnostics.
 
-    NBodyAccelerate   kernels/nbody_accelerate.cl   position -> scratch "acceleration" (n, 3)
-    NBodyPotential    kernels/nbody_potential.cl    position -> scratch "potential" (n,)
+    NBodyAccelerate   kernels/nbody/nbody_accelerate.cl   position -> scratch "acceleration" (n, 3)
+    NBodyPotential    kernels/nbody/nbody_potential.cl    position -> scratch "potential" (n,)
     nbody_diagnostics(state, G, eps, mass)          energies, momenta, centre of mass
 
 Both passes are gathers (every work-item reads every body) that follow the
@@ -106,7 +106,7 @@ class _NBodyPass(Pass):
 class NBodyAccelerate(_NBodyPass):
     """a_i = G sum_j m_j (x_j - x_i) / (|x_j - x_i|^2 + eps^2)^(3/2) into scratch "acceleration".
 
-    Arguments (kernels/nbody_accelerate.cl): n, G, eps^2, mass, position, [mass_of],
+    Arguments (kernels/nbody/nbody_accelerate.cl): n, G, eps^2, mass, position, [mass_of],
     acceleration. float32 accelerations are within 1-3e-7 (norm-relative) of float64
     for Plummer spheres of N = 1000 to 65536 (tests/test_nbody_accel.py, bench/nbody.py).
     """
@@ -132,7 +132,7 @@ class NBodyPotential(_NBodyPass):
     """phi_i = -G m_i sum_{j != i} m_j / (|x_j - x_i|^2 + eps^2)^(1/2) into scratch "potential".
 
     The total potential energy is 0.5 * sum(phi). Arguments
-    (kernels/nbody_potential.cl): n, G, eps^2, mass, position, [mass_of], potential.
+    (kernels/nbody/nbody_potential.cl): n, G, eps^2, mass, position, [mass_of], potential.
     """
     name: str = "nbody_potential"
     reads: tuple = ("position",)

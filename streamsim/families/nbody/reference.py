@@ -1,6 +1,6 @@
 """numpy float64 all-pairs N-body: softened accelerations and per-body potential.
 
-The twin of kernels/nbody_accelerate.cl and kernels/nbody_potential.cl, and the
+The twin of kernels/nbody/nbody_accelerate.cl and kernels/nbody/nbody_potential.cl, and the
 numpy side of bench/nbody.py. Softened Newtonian gravity (Plummer softening)::
 
     a_i   = G  sum_j      m_j (x_j - x_i) / (|x_j - x_i|^2 + eps^2)^(3/2)      (1)

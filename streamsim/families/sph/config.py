@@ -4,7 +4,7 @@
 check; the family's schema parses the scene's table). ``SPHParameters`` is what the
 kernels and the numpy reference use, derived once in float64 from a config, so
 device and reference agree on every constant. The order of ``TABLE`` is the
-order of the ``P[...]`` indices in kernels/sph.h (checked by the tests).
+order of the ``P[...]`` indices in kernels/sph/sph.h (checked by the tests).
 """
 from __future__ import annotations
 
@@ -112,7 +112,7 @@ class SPHConfig:
         return SPHConfig(**vals)
 
 
-# Names of the kernel parameter table P[...] in kernels/sph.h, in index order.
+# Names of the kernel parameter table P[...] in kernels/sph/sph.h, in index order.
 TABLE = ("h", "inv_h", "support2", "w0", "gradf", "mass", "rho0", "inv_rho0", "B", "c0",
          "alpha", "eta2", "gx", "gy", "gz", "cfl", "cforce")
 
@@ -181,7 +181,7 @@ class SPHParameters:
         return min(self.dt_viscous, self.dt_max or math.inf)
 
     def table(self, dtype=np.float64) -> np.ndarray:
-        """The kernel parameter table P (kernels/sph.h), in the order of TABLE."""
+        """The kernel parameter table P (kernels/sph/sph.h), in the order of TABLE."""
         v = {"h": self.h, "inv_h": 1.0 / self.h, "support2": self.support**2, "w0": self.w0,
              "gradf": self.gradf, "mass": self.mass, "rho0": self.rho0,
              "inv_rho0": 1.0 / self.rho0, "B": self.B, "c0": self.c0, "alpha": self.alpha,

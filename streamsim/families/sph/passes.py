@@ -148,7 +148,7 @@ class SPHIntegrate(SPHPass):
 
     Reads the state through ``perm`` and the history (velocity_prev, density_prev)
     through ``grid.permutation``, and writes every attribute in sorted order
-    (kernels/sph_integrate.cl)."""
+    (kernels/sph/sph_integrate.cl)."""
     name: str = "sph_integrate"
     reads: tuple = ("position", "velocity", "density", "id", "velocity_prev", "density_prev")
     writes: tuple = ("position", "velocity", "density", "id", "velocity_prev", "density_prev")

@@ -1,6 +1,6 @@
 """numpy + scipy reference of the WCSPH scheme (float64): same kernel, equations, dt.
 
-The device scheme (kernels/sph_forces.cl, sph_integrate.cl, sph_timestep.cl) in
+The device scheme (kernels/sph/sph_forces.cl, sph_integrate.cl, sph_timestep.cl) in
 vectorised numpy. Neighbours: a Verlet list of pairs i < j within 2h + skin from
 scipy's cKDTree (``query_pairs``), rebuilt when a particle has moved skin/2.
 Per-pair terms are computed once and summed to both particles with
@@ -125,7 +125,7 @@ class SPHReference:
     def summation_density(self, shepard: bool = False) -> np.ndarray:
         """sum_j m W_ij (self included), id order; with shepard, sum_j W_ij /
         sum_j W_ij/rho_j for fluid particles (boundary densities unchanged), as
-        kernels/sph_density.cl."""
+        kernels/sph/sph_density.cl."""
         p, n = self.p, self.n
         x, rho = self.position, self.density
         ij = self.pairs()
@@ -232,7 +232,7 @@ class SPHReference:
 
     def step(self, nsteps: int = 1) -> float:
         """Verlet, forward Euler on the first step and every ``euler_every`` steps
-        (kernels/sph_integrate.cl). Wall particles have a = 0 and v = 0, so the same
+        (kernels/sph/sph_integrate.cl). Wall particles have a = 0 and v = 0, so the same
         update leaves them in place; their density is clamped at rho0."""
         for _ in range(nsteps):
             acc, drho, dt = self._rates()
