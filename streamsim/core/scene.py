@@ -387,28 +387,33 @@ def check_representable(scene: Scene, precision: str) -> None:
             walk(getattr(scene, f.name), f.name)
 
 
-def load_scene(path) -> Scene:
-    """Read and validate a scene file, or a bundled scene by name (``load_scene("box")``);
-    every error is one line naming the file and key."""
-    path = resolve_scene(path)
+def read_toml(path: Path, what: str = "scene") -> dict:
+    """A TOML file as a dict; every failure is a one-line SceneError naming the file."""
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise SceneError(f"{path}: no such scene file (bundled scenes: `streamsim list`)") from None
+        hint = " (bundled scenes: `streamsim list`)" if what == "scene" else ""
+        raise SceneError(f"{path}: no such {what} file{hint}") from None
     except UnicodeDecodeError as exc:
         raise SceneError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") \
             from None
     except OSError as exc:
         raise SceneError(f"{path}: cannot read: {exc.strerror}") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: TOML syntax error: {exc}") from None
     except ValueError as exc:            # e.g. an integer literal of more than 4300 digits
         raise SceneError(f"{path}: unreadable TOML value: {str(exc).splitlines()[0]}") from None
     except RecursionError:
         raise SceneError(f"{path}: TOML nested too deeply to read") from None
-    return scene_from_dict(data, str(path))
+
+
+def load_scene(path) -> Scene:
+    """Read and validate a scene file, or a bundled scene by name (``load_scene("box")``);
+    every error is one line naming the file and key."""
+    path = resolve_scene(path)
+    return scene_from_dict(read_toml(path), str(path))
 
 
 def resolve_scene(name_or_path) -> Path:

@@ -25,7 +25,6 @@ import itertools
 import json
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -217,23 +216,8 @@ def resolve_sweep(name_or_path) -> Path:
 
 
 def _read_toml(path: Path, what: str) -> dict:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SceneError(f"{path}: no such {what} file") from None
-    except UnicodeDecodeError as exc:
-        raise SceneError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") \
-            from None
-    except OSError as exc:
-        raise SceneError(f"{path}: cannot read: {exc.strerror}") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"{path}: TOML syntax error: {exc}") from None
-    except ValueError as exc:            # e.g. an integer literal of more than 4300 digits
-        raise SceneError(f"{path}: unreadable TOML value: {str(exc).splitlines()[0]}") from None
-    except RecursionError:
-        raise SceneError(f"{path}: TOML nested too deeply to read") from None
+    from streamsim.core.scene import read_toml
+    return read_toml(path, what)
 
 
 def base_scene_path(scene: str, sweep_path: Path) -> Path:

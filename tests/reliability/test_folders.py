@@ -125,8 +125,7 @@ every = 1000
         assert time.monotonic() < deadline
         time.sleep(0.05)
     time.sleep(0.3)                            # inside a gather now
-    t0 = time.monotonic()
     proc.send_signal(signal.SIGTERM)
-    assert proc.wait(timeout=60) == 143
-    assert time.monotonic() - t0 < 5           # not after the launches still to come
+    assert proc.wait(timeout=60) == 143        # 1000 steps of seconds each were left
+    assert "stopped by SIGTERM inside a kernel launch" in proc.stderr.read()
     assert (tmp_path / "o" / "snapshots" / "snap_00000000.npz").exists()
