@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from helpers import rel
 
+from streamsim.bench.sweep_scale import SCENE as SCALE_SCENE
 from streamsim.cli import main
 from streamsim.errors import SceneError
 from streamsim.resources import SWEEP_DIR, bundled_scenes, bundled_sweeps
@@ -453,28 +454,8 @@ def test_dambreak_point_surge_front_error(tmp_path, dask_client):
 
 
 # --- a scheduler and a worker as separate processes; the worker killed mid-point ---------------
-LONG_SCENE = """\
-description = "sweep test: a point long enough to kill its worker"
-seed = 3
-[particles]
-count = 200000
-layout = "random_box"
-min = [-1, 0.1, -1]
-max = [1, 2, 1]
-velocity_spread = 1.0
-[time]
-dt = 0.002
-steps = 4000
-[[forces]]
-type = "gravity"
-[[forces]]
-type = "linear_drag"
-k = 0.1
-[[boundaries]]
-type = "plane"
-[output]
-every = 2000
-"""
+# the scale benchmark's scene (gravity, drag, a ground plane), long enough to kill its worker
+LONG_SCENE = SCALE_SCENE.format(particles=200000, steps=4000, every=2000)
 
 
 @pytest.fixture

@@ -353,13 +353,18 @@ def scene_from_dict(data: dict, path: str = "<scene>") -> Scene:
         raise SceneError(f"{path}: {exc}") from None
 
 
+def normal_range(precision: str) -> tuple[float, float]:
+    """(smallest, largest) magnitude of a normal number of ``precision``."""
+    import numpy as np
+    info = np.finfo(np.float32 if precision == "float32" else np.float64)
+    return float(info.smallest_normal), float(info.max)
+
+
 def check_representable(scene: Scene, precision: str) -> None:
     """Every number of the scene must be a normal number of the run's precision (or 0):
     a float32 run cannot hold particles.max = 1e308 (it becomes inf before the first
     step) or a softening of 1e-45 (zero). SceneError names the file and the key."""
-    import numpy as np
-    info = np.finfo(np.float32 if precision == "float32" else np.float64)
-    lo, hi = float(info.smallest_normal), float(info.max)
+    lo, hi = normal_range(precision)
 
     def walk(value, where):
         if isinstance(value, bool) or value is None or isinstance(value, str):

@@ -29,7 +29,7 @@ from streamsim.core.memory import check_budget
 from streamsim.core.passes.base import StepUniforms
 from streamsim.core.passes.local import LocalPass
 from streamsim.core.plan import BACKENDS, Plan, PlanDescription, build_plan
-from streamsim.core.scene import Scene, load_scene
+from streamsim.core.scene import Scene, load_scene, normal_range
 from streamsim.core.state import DeviceState
 from streamsim.errors import DeviceError, NumericalError, SceneError, StreamsimError
 
@@ -37,7 +37,7 @@ from streamsim.errors import DeviceError, NumericalError, SceneError, StreamsimE
 def _check_initial(arrays: dict, plan) -> None:
     """The initial state (a particle file's above all) must be finite and representable in
     the run's precision: 1e300 in a float32 run would be inf before the first step."""
-    big = float(np.finfo(np.float32 if plan.precision == "float32" else np.float64).max)
+    big = normal_range(plan.precision)[1]
     for name, a in arrays.items():
         if a.dtype.kind != "f":
             continue

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from streamsim import __version__
-from streamsim.core.scene import Scene, check_representable, load_scene
+from streamsim.core.scene import Scene, check_representable, load_scene, normal_range
 from streamsim.core.simulation import Simulation
 from streamsim.errors import NumericalError, SceneError, StreamsimError
 from streamsim.families.registry import family_of
@@ -81,8 +81,8 @@ def apply_overrides(scene: Scene, opts: RunOptions) -> Scene:
         if not (opts.dt > 0 and math.isfinite(opts.dt)):
             raise SceneError(f"--dt: must be a finite number > 0, got {opts.dt}")
         precision = run_precision(scene, opts)
-        info = np.finfo(np.float32 if precision == "float32" else np.float64)
-        if not float(info.smallest_normal) <= opts.dt <= float(info.max):
+        lo, hi = normal_range(precision)
+        if not lo <= opts.dt <= hi:
             raise SceneError(f"--dt: {opts.dt!r} is not a normal {precision} number")
         changes["time"] = dataclasses.replace(scene.time, dt=opts.dt)
     if opts.steps is not None and opts.steps < 0:
@@ -329,6 +329,7 @@ class Run:
         progress = self._progress()
         t_sim = 0.0
         t0 = time.perf_counter()
+        final = None                          # the end event's state, reused for final.npz
         try:
             if renderer is not None and sim.steps_done % render_every == 0:
                 renderer.frame(sim)
@@ -358,15 +359,18 @@ class Run:
                         self.write_snapshot(arrays)
                         if not end:           # run.json says how far a live run has come
                             write_json(self.out / "run.json", run_json(self, "running", None))
+                    if end:
+                        final = arrays
                 if renderer is not None and sim.steps_done % render_every == 0:
                     renderer.frame(sim)
         finally:
             progress.close()
         wall = time.perf_counter() - t0
-        arrays = sim.state()
-        sim.check_finite(arrays)
+        if final is None:                     # nothing was stepped (e.g. --steps 0)
+            final = sim.state()
+            sim.check_finite(final)
         extra = {"dt": sim.dt} if sim.plan.adaptive else {}
-        write_npz(self.out / "final.npz", arrays, step=sim.steps_done, time=sim.time, **extra)
+        write_npz(self.out / "final.npz", final, step=sim.steps_done, time=sim.time, **extra)
         files = self.family.write_results(self.out, self.rows, sim)
         return {"wall_s": wall, "simulate_s": t_sim, "files": [str(f) for f in files]}
 
